@@ -1,0 +1,1 @@
+"""python -m evaluate: validation report, speed benchmark (and, later, the monitor benchmark)."""

@@ -1,0 +1,31 @@
+"""Command line: ``python -m evaluate [validate|bench] ...`` (``python -m evaluate`` alone = validate)."""
+import argparse
+import sys
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__)
+    sub = ap.add_subparsers(dest="command")
+    v = sub.add_parser("validate", help="recompute the thesis's published results (VALIDATION.md rows)")
+    v.add_argument("--json", metavar="FILE", help="write the rows as a JSON list")
+    v.add_argument("--plots", metavar="DIR", help="write the thesis figures as PNG into DIR")
+    v.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    b = sub.add_parser("bench", help="speed of the numba plant")
+    b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
+    return ap
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    if args.command in (None, "validate"):
+        from .validate import main as vmain
+        return vmain(getattr(args, "json", None), getattr(args, "plots", None), getattr(args, "jobs", None))
+    if args.command == "bench":
+        from .bench import main as bmain
+        return bmain(args.json, args.seconds)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Speed benchmark of the numba plant: ``python -m evaluate bench [--json FILE]``.
+
+* plant_ns_per_substep: wall time of one integrator sub-step of the full two-lane plant (computer
+  frames included, nothing recorded), at the validated step, one core; best of several repeats.
+* realtime_factor: simulated seconds per wall second on one core (= substep_s / time per sub-step).
+* jit_cold_start_s: a fresh interpreter with an empty numba cache: import + compile + 1 frame.
+* jit_warm_start_s: a fresh interpreter with the cache filled: import + load + 1 frame.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from hydro_env import PlantParameters, calibrated
+from hydro_env.plant import kernel as K
+from hydro_env.plant import layout as L
+
+_START_SNIPPET = (
+    "import time; t=time.perf_counter(); import hydro_env; "
+    "hydro_env.simulate(hydro_env.PlantParameters(), 0.0, duration_s=0.002); "
+    "print(time.perf_counter()-t)"
+)
+
+
+def _start_time(cache_dir: str) -> float:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    out = subprocess.run([sys.executable, "-c", _START_SNIPPET], env=env, capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3) -> dict:
+    ts = params.glob[L.GP_FRAME_PERIOD]
+    n_frames = int(round(seconds / ts))
+    cmd = 5.0 * np.sin(2 * np.pi * 1.0 * np.arange(n_frames) * ts)  # a 1 Hz, 5 deg manoeuvre
+    hm = np.zeros(n_frames)
+    dx, aux, work = K.new_work()
+    empty = np.zeros((0, K.N_SIG))
+    x, d = params.initial_state()
+    K.advance_frames(x, d, params.lane, params.glob, params.kin, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
+    best = np.inf
+    for _ in range(repeats):
+        x, d = params.initial_state()
+        t0 = time.perf_counter()
+        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, cmd, hm, dx, aux, work, empty, 0, 0)
+        best = min(best, time.perf_counter() - t0)
+        if status >= 0:
+            raise RuntimeError("plant diverged during the benchmark")
+    n_sub = n_frames * int(params.glob[L.GP_SUBSTEPS])
+    return {"plant_ns_per_substep": best / n_sub * 1e9, "realtime_factor": seconds / best,
+            "substep_s": params.glob[L.GP_DT], "integrator": params.values["integrator"],
+            "simulated_s": seconds}
+
+
+def run(seconds: float = 5.0) -> dict:
+    params = PlantParameters(calibrated())
+    res = plant_speed(params, seconds)
+    with tempfile.TemporaryDirectory() as cache:
+        res["jit_cold_start_s"] = _start_time(cache)
+        res["jit_warm_start_s"] = min(_start_time(cache) for _ in range(3))
+    res["machine"] = {"cpu_count": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                      "python": platform.python_version()}
+    return res
+
+
+def main(json_path: str | None = None, seconds: float = 5.0) -> int:
+    res = run(seconds)
+    print(f"plant_ns_per_substep  {res['plant_ns_per_substep']:8.1f} ns   (target <= 200; {res['integrator']}, "
+          f"dt = {res['substep_s']:g} s)")
+    print(f"realtime_factor       {res['realtime_factor']:8.1f} x    (target >= 50, one core)")
+    print(f"jit_cold_start_s      {res['jit_cold_start_s']:8.2f} s")
+    print(f"jit_warm_start_s      {res['jit_warm_start_s']:8.2f} s    (target <= 1)")
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(res, fh, indent=2)
+        print(f"wrote {json_path}")
+    return 0

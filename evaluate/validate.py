@@ -1,0 +1,208 @@
+"""Validation report: the thesis's published results (shared/reference/VALIDATION.md) recomputed.
+
+Every row is computed twice: with the thesis parameters read literally ("literal") and with the one
+named calibration of the loop speed (``hydro_env.params.CALIBRATION``, fitted on the nominal
+STEP_P15_*, STEP_M25_* and FR_* rows only). ``value`` and ``pass`` refer to the calibrated model;
+``literal_value`` is printed beside it. Methods: docs/validation.md.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from hydro_env import PlantParameters, calibrated, simulate, thesis_force_fight, thesis_nominal
+from hydro_env.plant.surface import natural_frequency_hz
+from hydro_env.rigs import ehsv_frequency_response, surface_frequency_response
+
+from . import metrics
+
+# (id, unit, thesis value as published, band) -- copied exactly from VALIDATION.md (a test checks it)
+ROWS = [
+    ("STEP_P15_TR", "s", "0.299", (0.27, 0.33)),
+    ("STEP_P15_TD", "s", "0.221 (0.187 + 0.034)", (0.20, 0.245)),
+    ("STEP_P15_MP", "%", '"very low"', (0.0, 2.5)),
+    ("STEP_M25_TR", "s", "0.500", (0.45, 0.55)),
+    ("STEP_M25_TD", "s", "0.348 (0.313 + 0.035)", (0.32, 0.38)),
+    ("STEP_P15_OPP_RATE", "deg/s", "40.3", (36.0, 44.0)),
+    ("STEP_P15_OPP_TD", "s", "0.248 (0.187 + 0.061)", (0.22, 0.28)),
+    ("STEP_P15_OPP_MP", "%", "0", (0.0, 0.5)),
+    ("STEP_P15_OPP_SSE", "deg", "0.72", (0.50, 0.95)),
+    ("STEP_P15_AID_MP", "%", "2.4", (1.0, 4.0)),
+    ("STEP_P15_AID_SSE", "deg", "0.72", (0.50, 0.95)),
+    ("STEP_P15_FF_RATE", "deg/s", "40", (36.0, 44.0)),
+    ("STEP_P15_FF_TS", "s", "0.403", (0.36, 0.45)),
+    ("STEP_P15_FF_TP", "s", "0.464", (0.42, 0.51)),
+    ("STEP_P15_FF_MP", "%", "1.6", (0.5, 3.0)),
+    ("STEP_P15_FF_SSE", "deg", "0.31", (0.20, 0.45)),
+    ("STEP_P15_FF_LOAD", "lbf", "2728", (2200.0, 3300.0)),
+    ("FR_BW", "Hz", "7.3", (6.5, 8.1)),
+    ("FR_GM", "dB", "14.34", (12.0, 17.0)),
+    ("FR_PM", "deg", "103.9", (90.0, 120.0)),
+    ("EHSV_RES", "Hz", "70 .. 80", (65.0, 85.0)),
+    ("EHSV_WHP", "Hz", "79.8", (79.5, 80.1)),
+    ("SURF_RES", "Hz", "~55", (52.0, 59.0)),
+    ("SURF_FN", "Hz", "56.27", (56.0, 56.5)),
+]
+FITTED_ROWS = {"STEP_P15_TR", "STEP_P15_TD", "STEP_P15_MP", "STEP_M25_TR", "STEP_M25_TD", "FR_BW", "FR_GM", "FR_PM"}
+
+HALF_MAX_HINGE_MOMENT_INLBF = 0.5 * 23200.0  # 50 % of Ap*2900 psid*4 in (4.1.1)
+FR_FREQS_HZ = np.array([0.1, 0.3, 0.5, 0.7, 0.9] + list(range(1, 31)) + list(range(31, 60, 2))
+                       + list(range(60, 101, 2)), float)
+FR_AMPLITUDE_DEG = 0.5
+STEP_DURATION_S = 1.5
+SURFACE_RIG_DAMPING = 300.0  # "structural damping was reduced" (4.2): 10 % of Bstr, zeta ~0.05
+EHSV_FREQS_HZ = np.arange(5.0, 150.01, 1.0)
+SURF_FREQS_HZ = np.arange(20.0, 100.01, 0.5)
+STEP_DECIMATION = 10  # 1e-4 s samples
+
+
+def model_variants(base_name: str, overrides: dict | None = None) -> dict[str, PlantParameters]:
+    base = thesis_nominal() if base_name == "nominal" else thesis_force_fight()
+    if overrides:
+        base.update(overrides)
+    return {"literal": PlantParameters(base), "calibrated": PlantParameters(calibrated(base))}
+
+
+# ------------------------------------------------------------------ experiments
+def run_step(params: PlantParameters, command_deg: float, hinge_moment_inlbf: float = 0.0):
+    res = simulate(params, command_deg, hinge_moment_inlbf, STEP_DURATION_S, decimation=STEP_DECIMATION)
+    m = metrics.step_metrics(res["time_s"], res["surface_deg"], command_deg)
+    m["force_fight_lbf"] = abs(float(res["force_fight_lbf"][-1]))
+    return m, res
+
+
+def closed_loop_point(params: PlantParameters, freq_hz: float, amplitude_deg: float = FR_AMPLITUDE_DEG):
+    """Surface / command at one frequency: 0.5 deg sine, no load (Run_FreqRes.m). Complex gain."""
+    t_from = math.ceil(1.0 * freq_hz) / freq_hz  # >= 1 s of transient, whole periods
+    periods = max(1, int(math.ceil(0.25 * freq_hz)))
+    duration = t_from + periods / freq_hz
+    w = 2 * math.pi * freq_hz
+    res = simulate(params, lambda t: amplitude_deg * np.sin(w * t), 0.0, duration, decimation=10)
+    t = res["time_s"]
+    sel = t >= t_from - 1e-12
+    tt = t[sel]
+    y = res["surface_deg"][sel]
+    yc = metrics.fourier_coefficient(tt, y, freq_hz)
+    uc = metrics.fourier_coefficient(tt, amplitude_deg * np.sin(w * tt), freq_hz)
+    return yc / uc
+
+
+def _fr_task(args):
+    values, f = args
+    return closed_loop_point(PlantParameters(values), f)
+
+
+def closed_loop_response(variants: dict[str, PlantParameters], freqs=FR_FREQS_HZ, jobs: int | None = None):
+    tasks = [(name, f) for name in variants for f in freqs]
+    payload = [(variants[name].values, f) for name, f in tasks]
+    jobs = jobs or os.cpu_count() or 1
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            out = list(ex.map(_fr_task, payload, chunksize=4))
+    else:
+        out = [_fr_task(a) for a in payload]
+    result = {}
+    for name in variants:
+        h = np.array([o for (n, _f), o in zip(tasks, out) if n == name])
+        gain = 20 * np.log10(np.abs(h))
+        phase = np.degrees(np.unwrap(np.angle(h)))
+        result[name] = {"freq_hz": np.asarray(freqs), "gain_db": gain, "phase_deg": phase,
+                        **metrics.closed_loop_margins(freqs, gain, phase)}
+    return result
+
+
+# ------------------------------------------------------------------ report
+def compute_rows(jobs: int | None = None, keep_traces: bool = False):
+    t0 = time.perf_counter()
+    nominal = model_variants("nominal")
+    ff = model_variants("force_fight")
+    values: dict[str, dict[str, float]] = {"literal": {}, "calibrated": {}}
+    traces: dict[str, object] = {}
+    for name in ("literal", "calibrated"):
+        v = values[name]
+        m, r = run_step(nominal[name], 15.0)
+        traces[f"step_p15_{name}"] = r
+        v.update(STEP_P15_TR=m["tr_s"], STEP_P15_TD=m["td_s"], STEP_P15_MP=m["mp_pct"])
+        m, r = run_step(nominal[name], -25.0)
+        traces[f"step_m25_{name}"] = r
+        v.update(STEP_M25_TR=m["tr_s"], STEP_M25_TD=m["td_s"])
+        # opposing: HM < 0 resists a +15 deg (trailing edge down) command in eq 3.36's sign
+        m, r = run_step(nominal[name], 15.0, -HALF_MAX_HINGE_MOMENT_INLBF)
+        traces[f"step_opp_{name}"] = r
+        v.update(STEP_P15_OPP_RATE=m["rate_deg_s"], STEP_P15_OPP_TD=m["td_s"], STEP_P15_OPP_MP=m["mp_pct"],
+                 STEP_P15_OPP_SSE=m["sse_deg"])
+        m, r = run_step(nominal[name], 15.0, +HALF_MAX_HINGE_MOMENT_INLBF)
+        traces[f"step_aid_{name}"] = r
+        v.update(STEP_P15_AID_MP=m["mp_pct"], STEP_P15_AID_SSE=m["sse_deg"])
+        m, r = run_step(ff[name], 15.0)
+        traces[f"step_ff_{name}"] = r
+        v.update(STEP_P15_FF_RATE=m["rate_deg_s"], STEP_P15_FF_TS=m["ts_s"], STEP_P15_FF_TP=m["tp_s"],
+                 STEP_P15_FF_MP=m["mp_pct"], STEP_P15_FF_SSE=m["sse_deg"], STEP_P15_FF_LOAD=m["force_fight_lbf"])
+    fr_variants = model_variants("nominal", {"backlash_rad": (0.0, 0.0)})  # Run_FreqRes: no backlash
+    fr = closed_loop_response(fr_variants, jobs=jobs)
+    traces["fr"] = fr
+    for name in ("literal", "calibrated"):
+        values[name].update(FR_BW=fr[name]["bw_hz"], FR_GM=fr[name]["gm_db"], FR_PM=fr[name]["pm_deg"])
+    # block rigs and formulas do not depend on the loop calibration
+    p = nominal["literal"]
+    mag, ph = ehsv_frequency_response(p, EHSV_FREQS_HZ)
+    traces["ehsv"] = (EHSV_FREQS_HZ, mag, ph)
+    smag, sph = surface_frequency_response(p, SURF_FREQS_HZ, damping_inlbf_s_per_rad=SURFACE_RIG_DAMPING)
+    traces["surface"] = (SURF_FREQS_HZ, smag, sph)
+    pv = p.values
+    block = {
+        "EHSV_RES": metrics.resonance_peak_hz(EHSV_FREQS_HZ, mag),
+        "EHSV_WHP": p.whp_hz,
+        "SURF_RES": metrics.resonance_peak_hz(SURF_FREQS_HZ, smag),
+        "SURF_FN": natural_frequency_hz(pv["surface_stiffness_inlbf_per_rad"], pv["lug_stiffness_inlbf_per_rad"][0],
+                                        pv["lug_stiffness_inlbf_per_rad"][1], pv["surface_inertia_inlbf_s2_per_rad"]),
+    }
+    for name in values:
+        values[name].update(block)
+    records = []
+    for rid, unit, thesis, band in ROWS:
+        val = float(values["calibrated"][rid])
+        lit = float(values["literal"][rid])
+        ok = bool(math.isfinite(val) and band[0] <= val <= band[1])
+        records.append({"id": rid, "value": val, "unit": unit, "thesis": thesis, "band": list(band), "pass": ok,
+                        "literal_value": lit,
+                        "literal_pass": bool(math.isfinite(lit) and band[0] <= lit <= band[1]),
+                        "fitted": rid in FITTED_ROWS})
+    elapsed = time.perf_counter() - t0
+    return (records, elapsed, traces) if keep_traces else (records, elapsed)
+
+
+def format_table(records) -> str:
+    lines = [f"{'id':<20} {'unit':<6} {'thesis':<22} {'band':<16} {'literal':>10} {'calibrated':>11}  pass",
+             "-" * 96]
+    for r in records:
+        band = f"{r['band'][0]:g} .. {r['band'][1]:g}"
+        mark = "ok" if r["pass"] else "FAIL"
+        fit = " (fitted)" if r.get("fitted") else ""
+        lines.append(f"{r['id']:<20} {r['unit']:<6} {r['thesis']:<22} {band:<16} {r['literal_value']:>10.4g} "
+                     f"{r['value']:>11.4g}  {mark}{fit}")
+    n_ok = sum(r["pass"] for r in records)
+    lines.append("-" * 96)
+    lines.append(f"{n_ok}/{len(records)} rows in band (calibrated); "
+                 f"{sum(r['literal_pass'] for r in records)}/{len(records)} with the literal parameters")
+    return "\n".join(lines)
+
+
+def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None) -> int:
+    records, elapsed, traces = compute_rows(jobs=jobs, keep_traces=True)
+    print(format_table(records))
+    print(f"validation computed in {elapsed:.1f} s")
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(records, fh, indent=2)
+        print(f"wrote {json_path}")
+    if plots_dir:
+        from .plots import validation_plots
+        files = validation_plots(traces, records, plots_dir)
+        print(f"wrote {len(files)} figures to {plots_dir}")
+    return 0 if all(r["pass"] for r in records) else 1

@@ -1,0 +1,324 @@
+"""Derivative assembly, fixed-step integrator and the 500 Hz frame loop of one plant.
+
+Pure functions over explicit arrays (layout.py). Per 2 ms computer frame: sample the LVDTs (ADC),
+run the command path and both PIDs, hold the currents (DAC), then integrate the continuous plant
+over ``substeps`` fixed sub-steps. After every frame the state is checked for non-finite values.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from . import layout as L
+from .cylinder import (chamber_pressure_rate_psi_s, chamber_volumes_in3, end_stop_force_lbf,
+                       friction_force_lbf, piston_acceleration)
+from .ehsv import armature_acceleration, pilot_stage_jerk, spool_flows
+from .electronics import clamp, first_order_rate, pid_step, ram_command_in, rate_limit
+from .orifice import orifice_flow_in3_s
+from .supply import supply_pressure_rate_psi_s
+from .surface import (backlash_output, kinematics_lookup, series_stiffness, surface_acceleration,
+                      surface_torques)
+from .valves import check_valve_flow_in3_s, line_pressure_rate_psi_s
+
+
+def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
+    """dx/dt of the whole two-lane plant; also fills ``aux`` (loads, flows, angles)."""
+    k_rho = gp[L.GP_SQRT_2_RHO]
+    p_tr = gp[L.GP_P_TRANSITION]
+    cd = gp[L.GP_CD]
+    beta = gp[L.GP_BULK_MODULUS]
+    floor = gp[L.GP_CAVITATION_P]
+    cv_area = gp[L.GP_CV_AREA]
+    cv_cd = gp[L.GP_CV_CD_MAX]
+    cv_ratio = gp[L.GP_CV_FULL_OPEN_RATIO]
+    theta = x[L.S_THETA]
+    omega = x[L.S_OMEGA]
+
+    # ---- surface kinematics and loads first (3.2.3): the loads feed back into both pistons
+    thp1, arm1 = kinematics_lookup(kin, 0, x[L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
+    thp2, arm2 = kinematics_lookup(kin, 1, x[L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
+    b1 = backlash_output(thp1, d[L.D_LANE0 + L.DL_BACKLASH_OUT], lp[0, L.LP_BACKLASH_HALF])
+    b2 = backlash_output(thp2, d[L.D_LANE0 + L.N_LANE_DISC + L.DL_BACKLASH_OUT], lp[1, L.LP_BACKLASH_HALF])
+    k1 = series_stiffness(lp[0, L.LP_LUG_STIFFNESS], lp[0, L.LP_ACTUATOR_STIFFNESS], arm1)
+    k2 = series_stiffness(lp[1, L.LP_LUG_STIFFNESS], lp[1, L.LP_ACTUATOR_STIFFNESS], arm2)
+    theta_s, t1, t2, t_surf = surface_torques(theta, b1, b2, k1, k2, gp[L.GP_SURF_STIFFNESS])
+    dx[L.S_THETA] = omega
+    dx[L.S_OMEGA] = surface_acceleration(t_surf, omega, hinge_moment, gp[L.GP_SURF_INERTIA],
+                                         gp[L.GP_SURF_DAMPING])
+    aux[L.A_SPAR_ANGLE] = theta_s
+    aux[L.A_RAM_ANGLE] = thp1
+    aux[L.A_RAM_ANGLE + 1] = thp2
+
+    for lane in range(2):
+        o = lane * L.N_LANE_STATE
+        if lane == 0:
+            load = t1 / arm1
+        else:
+            load = t2 / arm2
+        aux[L.A_LOAD + lane] = load
+        ps_sup = x[o + L.S_SUPPLY_P]
+        ps = x[o + L.S_INLET_P]
+        pt = x[o + L.S_RETURN_P]
+        p1 = x[o + L.S_P1]
+        p2 = x[o + L.S_P2]
+        xp = x[o + L.S_XP]
+        vp = x[o + L.S_VP]
+
+        # ---- supply (3.1) and inlet check valve (eq 3.9-3.11)
+        qs_cv = check_valve_flow_in3_s(cv_area, ps_sup, ps, gp[L.GP_INLET_CRACK], cv_cd, cv_ratio, k_rho)
+        dx[o + L.S_SUPPLY_P] = supply_pressure_rate_psi_s(lp[lane, L.LP_SUPPLY_PRESSURE],
+                                                          lp[lane, L.LP_SUPPLY_LOSS_GAIN], qs_cv, ps_sup,
+                                                          gp[L.GP_FLUID_TAU])
+        # ---- EHSV second stage (eq 3.16-3.19)
+        q1, q2, qs_ehsv, qt_ehsv = spool_flows(
+            x[o + L.S_SPOOL_X], ps, pt, p1, p2, gp[L.GP_OVERLAP], gp[L.GP_SLOT_LENGTH], gp[L.GP_SLOT_WIDTH],
+            gp[L.GP_ALEAK1], gp[L.GP_ALEAK1 + 1], gp[L.GP_ALEAK1 + 2], gp[L.GP_ALEAK1 + 3], gp[L.GP_ALEAK5],
+            cd, k_rho, p_tr)
+        dx[o + L.S_INLET_P] = line_pressure_rate_psi_s(beta, gp[L.GP_INLET_VOLUME], qs_cv - qs_ehsv)
+
+        # ---- chambers (eq 3.20-3.25) with leakage and anti-cavitation valves
+        q_int = orifice_flow_in3_s(cd, gp[L.GP_AINT], p1 - p2, k_rho, p_tr)
+        q_ext1 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p1, k_rho, p_tr)
+        q_ext2 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p2, k_rho, p_tr)
+        q_ac1 = check_valve_flow_in3_s(cv_area, pt, p1, gp[L.GP_ANTICAV_CRACK], cv_cd, cv_ratio, k_rho)
+        q_ac2 = check_valve_flow_in3_s(cv_area, pt, p2, gp[L.GP_ANTICAV_CRACK], cv_cd, cv_ratio, k_rho)
+        area = lp[lane, L.LP_PISTON_AREA]
+        v1, v2 = chamber_volumes_in3(lp[lane, L.LP_V01], lp[lane, L.LP_V02], area, xp)
+        dx[o + L.S_P1] = chamber_pressure_rate_psi_s(beta, v1, q1 - area * vp - q_int - q_ext1 + q_ac1, p1, floor)
+        dx[o + L.S_P2] = chamber_pressure_rate_psi_s(beta, v2, area * vp + q_int - q_ext2 - q2 + q_ac2, p2, floor)
+
+        # ---- return line and return check valve (eq 3.12)
+        qt_cv = check_valve_flow_in3_s(cv_area, pt, gp[L.GP_SYSTEM_RETURN_P], gp[L.GP_RETURN_CRACK], cv_cd,
+                                       cv_ratio, k_rho)
+        dx[o + L.S_RETURN_P] = line_pressure_rate_psi_s(beta, gp[L.GP_RETURN_VOLUME],
+                                                        qt_ehsv - qt_cv - q_ac1 - q_ac2)
+        if pt <= floor and dx[o + L.S_RETURN_P] < 0.0:
+            dx[o + L.S_RETURN_P] = 0.0
+        if ps <= floor and dx[o + L.S_INLET_P] < 0.0:
+            dx[o + L.S_INLET_P] = 0.0
+        aux[L.A_SUPPLY_FLOW + lane] = qs_cv
+        aux[L.A_RETURN_FLOW + lane] = qt_cv
+        aux[L.A_ANTICAV_FLOW + lane] = q_ac1 + q_ac2
+        aux[L.A_EXT_LEAK_FLOW + lane] = q_ext1 + q_ext2
+
+        # ---- piston (eq 3.26-3.27)
+        fric = friction_force_lbf(vp, lp[lane, L.LP_FRICTION], gp[L.GP_FRICTION_VELOCITY])
+        stop = end_stop_force_lbf(xp, vp, gp[L.GP_XP_MAX], gp[L.GP_XP_MIN], gp[L.GP_STOP_STIFFNESS],
+                                  gp[L.GP_STOP_DAMPING])
+        dx[o + L.S_XP] = vp
+        dx[o + L.S_VP] = piston_acceleration(p1, p2, vp, area, lp[lane, L.LP_PISTON_MASS],
+                                             lp[lane, L.LP_PISTON_DAMPING], fric, load, stop)
+
+        # ---- EHSV first stage (eq 3.13-3.15)
+        current = x[o + L.S_CURRENT]
+        dx[o + L.S_ARM_ANGLE] = x[o + L.S_ARM_RATE]
+        dx[o + L.S_ARM_RATE] = armature_acceleration(current, x[o + L.S_ARM_ANGLE], x[o + L.S_SPOOL_X], gp[L.GP_KT],
+                                                     gp[L.GP_JA], gp[L.GP_FLAPPER_R], gp[L.GP_SPOOL_B],
+                                                     lp[lane, L.LP_FEEDBACK_SPRING])
+        dx[o + L.S_SPOOL_X] = x[o + L.S_SPOOL_V]
+        dx[o + L.S_SPOOL_V] = x[o + L.S_SPOOL_A]
+        dx[o + L.S_SPOOL_A] = pilot_stage_jerk(x[o + L.S_ARM_ANGLE], x[o + L.S_SPOOL_V], x[o + L.S_SPOOL_A],
+                                               gp[L.GP_FLAPPER_R], gp[L.GP_KQP_AV], gp[L.GP_WHP], gp[L.GP_ZHP])
+
+        # ---- servo-amplifier (3.2.1.4) and LVDT (3.2.1.1) filters
+        dac = d[L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_DAC_CURRENT]
+        dx[o + L.S_CURRENT] = first_order_rate(lp[lane, L.LP_SERVO_AMP_GAIN] * dac, current, gp[L.GP_SA_WC])
+        dx[o + L.S_LVDT] = first_order_rate(xp, x[o + L.S_LVDT], gp[L.GP_LVDT_WC])
+
+
+# one body, two compiled forms: inlined into the symplectic-Euler sub-step (no call overhead in the
+# hot loop), and a normal function for the Runge-Kutta references and for recording
+derivatives = njit(cache=True)(_derivatives)
+_derivatives_inline = njit(cache=True, inline="always")(_derivatives)
+
+
+@njit(cache=True, inline="always")
+def _commit_backlash(x, d, lp, gp, kin):
+    """Commit the backlash (play operator) outputs at the new ram positions (3.2.3)."""
+    for lane in range(2):
+        th, _arm = kinematics_lookup(kin, lane, x[lane * L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0],
+                                     gp[L.GP_KIN_INV_H])
+        j = L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_BACKLASH_OUT
+        d[j] = backlash_output(th, d[j], lp[lane, L.LP_BACKLASH_HALF])
+
+
+@njit(cache=True, inline="always")
+def substep_symplectic_euler(x, d, lp, gp, kin, hinge_moment, dx, aux):
+    """Semi-implicit (symplectic) Euler, one derivative evaluation: rates are advanced first and the
+    positions integrate the new rates (piston, surface, armature, spool chain), so the undamped
+    armature mode (~760 Hz) stays neutrally stable; pressures and filters are forward Euler."""
+    dt = gp[L.GP_DT]
+    _derivatives_inline(x, d, lp, gp, kin, hinge_moment, dx, aux)
+    for i in range(x.shape[0]):
+        x[i] += dt * dx[i]
+    dt2 = dt * dt
+    for lane in range(2):
+        o = lane * L.N_LANE_STATE
+        x[o + L.S_XP] += dt2 * dx[o + L.S_VP]
+        x[o + L.S_ARM_ANGLE] += dt2 * dx[o + L.S_ARM_RATE]
+        # spool chain xv' = v, v' = a, a' = jerk: v uses the new a, xv the new v
+        x[o + L.S_SPOOL_V] += dt2 * dx[o + L.S_SPOOL_A]
+        x[o + L.S_SPOOL_X] += dt2 * (dx[o + L.S_SPOOL_V] + dt * dx[o + L.S_SPOOL_A])
+    x[L.S_THETA] += dt2 * dx[L.S_OMEGA]
+    _commit_backlash(x, d, lp, gp, kin)
+
+
+@njit(cache=True)
+def substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, order):
+    """Heun (order 2) or classic RK4 (order 4): the references for the convergence checks."""
+    dt = gp[L.GP_DT]
+    n = x.shape[0]
+    k1 = work[0]
+    k2 = work[1]
+    xs = work[2]
+    derivatives(x, d, lp, gp, kin, hinge_moment, k1, aux)
+    if order == 2:
+        for i in range(n):
+            xs[i] = x[i] + dt * k1[i]
+        derivatives(xs, d, lp, gp, kin, hinge_moment, k2, work[5])
+        for i in range(n):
+            x[i] += 0.5 * dt * (k1[i] + k2[i])
+    else:
+        k3 = work[3]
+        k4 = work[4]
+        for i in range(n):
+            xs[i] = x[i] + 0.5 * dt * k1[i]
+        derivatives(xs, d, lp, gp, kin, hinge_moment, k2, work[5])
+        for i in range(n):
+            xs[i] = x[i] + 0.5 * dt * k2[i]
+        derivatives(xs, d, lp, gp, kin, hinge_moment, k3, work[5])
+        for i in range(n):
+            xs[i] = x[i] + dt * k3[i]
+        derivatives(xs, d, lp, gp, kin, hinge_moment, k4, work[5])
+        for i in range(n):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    _commit_backlash(x, d, lp, gp, kin)
+
+
+@njit(cache=True)
+def integrate_substep(x, d, lp, gp, kin, hinge_moment, dx, aux, work):
+    """One fixed sub-step with the integrator gp[GP_INTEGRATOR] (0: symplectic Euler, 1: Heun,
+    2: RK4); updates x in place. ``dx`` (N_STATE) and ``work`` (6, N_STATE, Heun/RK4 only) are
+    preallocated scratch arrays: nothing is allocated per step. The backlash play operator is
+    evaluated inside every stage from the committed output and committed after the step."""
+    method = gp[L.GP_INTEGRATOR]
+    if method == 0.0:
+        substep_symplectic_euler(x, d, lp, gp, kin, hinge_moment, dx, aux)
+    elif method == 1.0:
+        substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, 2)
+    else:
+        substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, 4)
+
+
+@njit(cache=True)
+def computer_frame(x, d, lp, gp, theta_cmd_deg):
+    """The 500 Hz flight-control computer (3.2.1): ADC, command path, PID, DAC, for both lanes."""
+    ts = gp[L.GP_FRAME_PERIOD]
+    rl = rate_limit(theta_cmd_deg, d[L.D_RATE_LIMITED_CMD], gp[L.GP_RATE_LIMIT], ts)
+    d[L.D_RATE_LIMITED_CMD] = rl
+    cmd = clamp(rl, gp[L.GP_CMD_MIN], gp[L.GP_CMD_MAX])
+    xp_cmd = ram_command_in(cmd, gp[L.GP_L0_NOM], gp[L.GP_C_NOM], gp[L.GP_R_NOM], gp[L.GP_THETA0_NOM])
+    for lane in range(2):
+        j = L.D_LANE0 + lane * L.N_LANE_DISC
+        meas = lp[lane, L.LP_LVDT_GAIN] * x[lane * L.N_LANE_STATE + L.S_LVDT] + lp[lane, L.LP_LVDT_BIAS]
+        d[j + L.DL_LVDT_SAMPLE] = meas
+        d[j + L.DL_XP_CMD] = xp_cmd
+        err = xp_cmd - meas
+        u, integ = pid_step(err, d[j + L.DL_PREV_ERROR], d[j + L.DL_INTEGRAL], gp[L.GP_KP], gp[L.GP_KI],
+                            gp[L.GP_KD], gp[L.GP_INT_LIMIT], gp[L.GP_CURRENT_LIMIT], ts, gp[L.GP_PID_FORM],
+                            gp[L.GP_PID_OUTPUT_GAIN])
+        d[j + L.DL_INTEGRAL] = integ
+        d[j + L.DL_PREV_ERROR] = err
+        d[j + L.DL_DAC_CURRENT] = u
+
+
+# ---------------------------------------------------------------- recorded signals
+SIG_TIME = 0
+SIG_SURFACE_DEG = 1  # aircraft convention (+ = trailing edge down), deg
+SIG_COMMAND_DEG = 2  # rate-limited, clamped command, deg
+SIG_RAM = 3  # per lane
+SIG_RAM_CMD = 5  # per lane (same for both lanes in the healthy computer)
+SIG_LVDT = 7  # per lane, ADC sample
+SIG_P1 = 9
+SIG_P2 = 11
+SIG_SPOOL = 13
+SIG_CURRENT = 15  # servo current into the EHSV, mA
+SIG_DAC = 17  # PID current command held by the DAC, mA
+SIG_LOAD = 19  # reaction load Fr, lbf
+SIG_FORCE_FIGHT = 21
+SIG_SUPPLY_FLOW = 22
+SIG_INLET_P = 24
+SIG_RETURN_P = 26
+SIG_SUPPLY_P = 28
+SIG_SPAR_DEG = 30
+N_SIG = 31
+
+
+@njit(cache=True)
+def record(x, d, aux, t, row):
+    row[SIG_TIME] = t
+    row[SIG_SURFACE_DEG] = -x[L.S_THETA] * 180.0 / math.pi
+    row[SIG_COMMAND_DEG] = d[L.D_RATE_LIMITED_CMD]
+    for lane in range(2):
+        o = lane * L.N_LANE_STATE
+        j = L.D_LANE0 + lane * L.N_LANE_DISC
+        row[SIG_RAM + lane] = x[o + L.S_XP]
+        row[SIG_RAM_CMD + lane] = d[j + L.DL_XP_CMD]
+        row[SIG_LVDT + lane] = d[j + L.DL_LVDT_SAMPLE]
+        row[SIG_P1 + lane] = x[o + L.S_P1]
+        row[SIG_P2 + lane] = x[o + L.S_P2]
+        row[SIG_SPOOL + lane] = x[o + L.S_SPOOL_X]
+        row[SIG_CURRENT + lane] = x[o + L.S_CURRENT]
+        row[SIG_DAC + lane] = d[j + L.DL_DAC_CURRENT]
+        row[SIG_LOAD + lane] = aux[L.A_LOAD + lane]
+        row[SIG_SUPPLY_FLOW + lane] = aux[L.A_SUPPLY_FLOW + lane]
+        row[SIG_INLET_P + lane] = x[o + L.S_INLET_P]
+        row[SIG_RETURN_P + lane] = x[o + L.S_RETURN_P]
+        row[SIG_SUPPLY_P + lane] = x[o + L.S_SUPPLY_P]
+    row[SIG_FORCE_FIGHT] = aux[L.A_LOAD] - aux[L.A_LOAD + 1]
+    row[SIG_SPAR_DEG] = -aux[L.A_SPAR_ANGLE] * 180.0 / math.pi
+
+
+@njit(cache=True)
+def first_nonfinite(x):
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return i
+    return -1
+
+
+@njit(cache=True)
+def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux, work, out, decimation,
+                   out_start):
+    """Run ``len(theta_cmd_deg)`` computer frames; command and hinge moment are given per frame.
+
+    Records one row of signals every ``decimation`` sub-steps into ``out`` from row ``out_start``
+    (pass an empty (0, N_SIG) array to record nothing). Returns (status, rows_written): status is -1
+    when all went well, else the index of the first non-finite state (the frame is in d[D_FRAME]).
+    """
+    nsub = int(gp[L.GP_SUBSTEPS])
+    dt = gp[L.GP_DT]
+    n_frames = theta_cmd_deg.shape[0]
+    row = out_start
+    n_rows = out.shape[0]
+    for k in range(n_frames):
+        computer_frame(x, d, lp, gp, theta_cmd_deg[k])
+        frame = d[L.D_FRAME]
+        hm = hinge_moment_inlbf[k]
+        for j in range(nsub):
+            if decimation > 0 and row < n_rows and (int(frame) * nsub + j) % decimation == 0:
+                # aux of the state at the start of this sub-step
+                derivatives(x, d, lp, gp, kin, hm, dx, aux)
+                record(x, d, aux, (frame * nsub + j) * dt, out[row])
+                row += 1
+            integrate_substep(x, d, lp, gp, kin, hm, dx, aux, work)
+        d[L.D_FRAME] = frame + 1.0
+        bad = first_nonfinite(x)
+        if bad >= 0:
+            return bad, row - out_start
+    return -1, row - out_start
+
+
+def new_work():
+    """Scratch arrays of advance_frames: (dx, aux, work)."""
+    return np.zeros(L.N_STATE), np.zeros(L.N_AUX), np.zeros((6, L.N_STATE))

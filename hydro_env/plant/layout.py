@@ -1,0 +1,162 @@
+"""Array layout of the plant: the one place that knows positions in the state and parameter arrays.
+
+The kernel works on four flat float64 arrays (Brax/gymnax style, no Python objects in the hot loop):
+
+* ``x``  continuous state, ``N_STATE`` entries: per lane ``N_LANE_STATE`` entries starting at
+  ``lane * N_LANE_STATE``, then the surface.
+* ``d``  discrete (sampled / hysteresis) memory, ``N_DISC`` entries.
+* ``lp`` lane parameters, shape ``(2, N_LANE_PARAM)``.
+* ``gp`` global parameters, ``N_GLOBAL_PARAM`` entries.
+
+numba treats these module-level integers as compile-time constants.
+"""
+
+# ---------------------------------------------------------------- continuous state, per lane
+S_SUPPLY_P = 0  # supply pressure after line loss and fluid inertia, psi (3.1)
+S_INLET_P = 1  # inlet line pressure between check valve and EHSV (Ps_CV), psi (eq 3.11)
+S_RETURN_P = 2  # return line pressure between EHSV and return check valve, psi (eq 3.12)
+S_ARM_ANGLE = 3  # torque-motor armature / flapper angle theta, rad (eq 3.13)
+S_ARM_RATE = 4  # armature angular rate, rad/s
+S_SPOOL_X = 5  # spool position xv, in (eq 3.15)
+S_SPOOL_V = 6  # spool velocity, in/s
+S_SPOOL_A = 7  # spool acceleration, in/s^2 (third state of the pilot-stage transfer function)
+S_P1 = 8  # extension chamber pressure, psi (eq 3.24)
+S_P2 = 9  # retraction chamber pressure, psi (eq 3.25)
+S_XP = 10  # piston position, in (eq 3.27)
+S_VP = 11  # piston velocity, in/s
+S_CURRENT = 12  # servo-amplifier output current into the EHSV, mA (3.2.1.4)
+S_LVDT = 13  # LVDT filtered position (before tolerance gain and bias), in (3.2.1.1)
+N_LANE_STATE = 14
+S_THETA = 2 * N_LANE_STATE  # surface angle, rad, actuator convention (+ = trailing edge up) (eq 3.36)
+S_OMEGA = S_THETA + 1  # surface angular rate, rad/s
+N_STATE = S_OMEGA + 1
+
+LANE_STATE_NAMES = (
+    "supply_pressure_psi",
+    "inlet_line_pressure_psi",
+    "return_line_pressure_psi",
+    "armature_angle_rad",
+    "armature_rate_rad_s",
+    "spool_position_in",
+    "spool_velocity_in_s",
+    "spool_acceleration_in_s2",
+    "chamber1_pressure_psi",
+    "chamber2_pressure_psi",
+    "ram_position_in",
+    "ram_velocity_in_s",
+    "servo_current_ma",
+    "lvdt_filtered_in",
+)
+STATE_NAMES = tuple(
+    f"{n}[lane{lane + 1}]" for lane in range(2) for n in LANE_STATE_NAMES
+) + ("surface_angle_rad", "surface_rate_rad_s")
+assert len(STATE_NAMES) == N_STATE
+
+# ---------------------------------------------------------------- discrete memory
+D_RATE_LIMITED_CMD = 0  # rate-limited command, deg (3.2.1.3.1)
+D_FRAME = 1  # frames (2 ms computer cycles) run so far, stored as float
+D_LANE0 = 2
+DL_INTEGRAL = 0  # PID integral path, mA (3.2.1.3.3)
+DL_PREV_ERROR = 1  # PID previous error, in
+DL_DAC_CURRENT = 2  # current command held by the DAC, mA (3.2.1.4)
+DL_LVDT_SAMPLE = 3  # ADC sample of the LVDT, in (3.2.1.2)
+DL_BACKLASH_OUT = 4  # backlash (play operator) output angle, rad (3.2.3)
+DL_XP_CMD = 5  # ram position command, in (3.2.1.3.2)
+N_LANE_DISC = 6
+N_DISC = D_LANE0 + 2 * N_LANE_DISC
+
+# ---------------------------------------------------------------- lane parameters
+LP_SUPPLY_PRESSURE = 0  # psi
+LP_SUPPLY_LOSS_GAIN = 1  # psi.s/in3
+LP_LVDT_GAIN = 2  # -
+LP_LVDT_BIAS = 3  # in
+LP_SERVO_AMP_GAIN = 4  # -
+LP_NEUTRAL_LENGTH = 5  # in
+LP_HINGE_DISTANCE = 6  # in
+LP_HORN_RADIUS = 7  # in
+LP_NEUTRAL_ANGLE = 8  # rad (derived, eq 3.38 at L0)
+LP_FEEDBACK_SPRING = 9  # lbf/in
+LP_PISTON_AREA = 10  # in2
+LP_V01 = 11  # in3
+LP_V02 = 12  # in3
+LP_FRICTION = 13  # lbf
+LP_ACTUATOR_STIFFNESS = 14  # lbf/in
+LP_PISTON_MASS = 15  # lbf.s2/in
+LP_PISTON_DAMPING = 16  # lbf.s/in
+LP_BACKLASH_HALF = 17  # rad (half width of the play)
+LP_LUG_STIFFNESS = 18  # lbf.in/rad
+N_LANE_PARAM = 19
+
+# ---------------------------------------------------------------- global parameters
+GP_DT = 0  # integrator sub-step, s
+GP_SUBSTEPS = 1  # sub-steps per computer frame (stored as float)
+GP_FRAME_PERIOD = 2  # T_ES, s
+GP_FLUID_TAU = 3  # fluid-inertia time constant, s
+GP_SYSTEM_RETURN_P = 4  # psi
+GP_LVDT_WC = 5  # rad/s
+GP_RATE_LIMIT = 6  # deg/s
+GP_CMD_MAX = 7  # deg
+GP_CMD_MIN = 8  # deg
+GP_KP = 9
+GP_KI = 10
+GP_KD = 11
+GP_INT_LIMIT = 12  # mA
+GP_CURRENT_LIMIT = 13  # mA
+GP_PID_FORM = 14  # 0: per-sample Ki, Kd; 1: Simulink form Ki*Ts, Kd/Ts
+GP_PID_OUTPUT_GAIN = 15  # named calibration factor on the PID output (docs/validation.md)
+GP_SA_WC = 16  # rad/s
+GP_L0_NOM = 17
+GP_C_NOM = 18
+GP_R_NOM = 19
+GP_THETA0_NOM = 20
+GP_CV_AREA = 21  # in2
+GP_INLET_CRACK = 22  # psi
+GP_INLET_VOLUME = 23  # in3
+GP_RETURN_CRACK = 24  # psi
+GP_RETURN_VOLUME = 25  # in3
+GP_CV_CD_MAX = 26
+GP_CV_FULL_OPEN_RATIO = 27
+GP_KT = 28  # in.lbf/mA
+GP_JA = 29  # in.lbf.s2
+GP_FLAPPER_R = 30  # in
+GP_SPOOL_B = 31  # in
+GP_KQP_AV = 32  # 1/s  (Kqp / Av)
+GP_WHP = 33  # rad/s
+GP_ZHP = 34  # -
+GP_SLOT_LENGTH = 35  # in
+GP_SLOT_WIDTH = 36  # in
+GP_OVERLAP = 37  # in
+GP_ALEAK1 = 38  # in2 (ALEAK1..ALEAK5 consecutive)
+GP_ALEAK5 = 42
+GP_CD = 43
+GP_SQRT_2_RHO = 44  # sqrt(2/rho), (in3/s)/(in2*sqrt(psi))
+GP_P_TRANSITION = 45  # orifice regularisation pressure, psi
+GP_AEXT = 46
+GP_AINT = 47
+GP_ANTICAV_CRACK = 48
+GP_XP_MAX = 49
+GP_XP_MIN = 50
+GP_STOP_STIFFNESS = 51
+GP_STOP_DAMPING = 52
+GP_FRICTION_VELOCITY = 53  # in/s
+GP_BULK_MODULUS = 54
+GP_SURF_STIFFNESS = 55
+GP_SURF_DAMPING = 56
+GP_SURF_INERTIA = 57
+GP_CAVITATION_P = 58  # psi, pressure floor of the chambers and lines
+GP_INTEGRATOR = 59  # 0: semi-implicit (symplectic) Euler, 1: Heun (RK2), 2: classic RK4
+GP_KIN_X0 = 60  # start of the kinematics table grid, in
+GP_KIN_INV_H = 61  # 1 / grid spacing, 1/in
+N_GLOBAL_PARAM = 62
+
+INTEGRATORS = ("symplectic_euler", "heun", "rk4")
+
+# ---------------------------------------------------------------- auxiliary outputs of one derivative call
+A_LOAD = 0  # per lane: reaction load Fr on the piston, lbf (eq 3.39 Fr1, Fr2); lane k at A_LOAD + k
+A_SUPPLY_FLOW = 2  # per lane: flow through the inlet check valve Qs, in3/s
+A_RETURN_FLOW = 4  # per lane: flow through the return check valve Qt, in3/s
+A_RAM_ANGLE = 6  # per lane: actuator angle theta_p from real kinematics, rad (eq 3.38)
+A_SPAR_ANGLE = 8  # theta_s, rad (eq 3.32)
+A_ANTICAV_FLOW = 9  # per lane: Qac1 + Qac2, in3/s
+A_EXT_LEAK_FLOW = 11  # per lane: Qep1 + Qep2 to ambient, in3/s
+N_AUX = 13

@@ -1,0 +1,113 @@
+"""Surface block (3.2.3, eq 3.28-3.39, Fig 3-34..3-36).
+
+Real kinematics per actuator (eq 3.37-3.38, law of cosines, its own L0, C, R): the actuator
+length L = L0 + xp gives the horn angle theta = acos((C^2 + R^2 - L^2) / (2 C R)); theta_p is
+theta minus that actuator's neutral angle, and the effective arm is dL/dtheta = C R sin(theta) / L.
+
+Backlash between theta_p and the surface (Fig 3-35) is Simulink's Backlash block: a play operator
+of half-width h whose output moves only when the input pushes on an edge of the dead band.
+
+The lug (Kl) carries the torque into a rigid spar; the actuator's own structural stiffness Ka
+(lbf/in, Load_Parameters.m) is taken in series with the lug as a rotational stiffness Ka*arm^2
+(docs/parameters.md): K_chain = 1 / (1/Kl + 1/(Ka*arm^2)). The spar angle is algebraic (eq 3.32),
+the torques follow eq 3.28-3.30, and the surface obeys I*theta'' + Bstr*theta' - T = -HM (eq 3.36).
+The reaction load on each piston is Fr = T_k / arm_k (closing the loop), FF = Fr1 - Fr2 (eq 3.39).
+"""
+import math
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def law_of_cosines_angle_rad(length_in, hinge_distance_in, horn_radius_in):
+    """theta = acos((C^2 + R^2 - L^2) / (2 C R)) (eq 3.38)."""
+    c = (hinge_distance_in * hinge_distance_in + horn_radius_in * horn_radius_in - length_in * length_in) / (
+        2.0 * hinge_distance_in * horn_radius_in)
+    if c > 1.0:
+        c = 1.0
+    elif c < -1.0:
+        c = -1.0
+    return math.acos(c)
+
+
+@njit(cache=True, inline="always")
+def real_kinematics(xp_in, neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad):
+    """Actuator angle theta_p (rad, from neutral) and effective horn arm (in) for ram position xp (Fig 3-36)."""
+    length = neutral_length_in + xp_in
+    theta = law_of_cosines_angle_rad(length, hinge_distance_in, horn_radius_in)
+    arm = hinge_distance_in * horn_radius_in * math.sin(theta) / length
+    return theta - neutral_angle_rad, arm
+
+
+KINEMATICS_TABLE_POINTS = 4097
+
+
+def kinematics_table(neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad, x_start_in,
+                     x_end_in, n=KINEMATICS_TABLE_POINTS):
+    """theta_p(xp) and arm(xp) of eq 3.37-3.38 tabulated on a uniform grid (rows: theta_p, arm).
+
+    The kernel interpolates linearly instead of calling acos/sin every derivative evaluation: with
+    4097 points over the stroke the error is below 1e-8 rad (a lug torque error below 0.02 lbf.in).
+    """
+    import numpy as np
+    xs = np.linspace(x_start_in, x_end_in, n)
+    tab = np.empty((2, n))
+    for i, xp in enumerate(xs):
+        tab[0, i], tab[1, i] = real_kinematics(xp, neutral_length_in, hinge_distance_in, horn_radius_in,
+                                               neutral_angle_rad)
+    return tab
+
+
+@njit(cache=True, inline="always")
+def kinematics_lookup(tables, lane, xp_in, x_start_in, inv_spacing):
+    """Linear interpolation in lane ``lane`` of stacked kinematics_tables, shape (2, 2, n), clamped at
+    its ends. Returns (theta_p, arm)."""
+    u = (xp_in - x_start_in) * inv_spacing
+    n = tables.shape[2]
+    if u < 0.0:
+        u = 0.0
+    elif u > n - 1.000001:
+        u = n - 1.000001
+    i = int(u)
+    f = u - i
+    th = tables[lane, 0, i] + f * (tables[lane, 0, i + 1] - tables[lane, 0, i])
+    arm = tables[lane, 1, i] + f * (tables[lane, 1, i + 1] - tables[lane, 1, i])
+    return th, arm
+
+
+@njit(cache=True, inline="always")
+def backlash_output(input_value, previous_output, half_width):
+    """Play operator (Simulink Backlash, total dead band 2*half_width)."""
+    if input_value - previous_output > half_width:
+        return input_value - half_width
+    if input_value - previous_output < -half_width:
+        return input_value + half_width
+    return previous_output
+
+
+@njit(cache=True, inline="always")
+def series_stiffness(lug_stiffness_inlbf_rad, actuator_stiffness_lbf_in, arm_in):
+    """Lug in series with the actuator's structural stiffness referred to the hinge (Ka*arm^2)."""
+    if actuator_stiffness_lbf_in <= 0.0:  # 0 encodes 'rigid actuator' (surface block alone)
+        return lug_stiffness_inlbf_rad
+    ka_rot = actuator_stiffness_lbf_in * arm_in * arm_in
+    return 1.0 / (1.0 / lug_stiffness_inlbf_rad + 1.0 / ka_rot)
+
+
+@njit(cache=True, inline="always")
+def surface_torques(theta, theta_p1, theta_p2, k1, k2, kstr):
+    """Spar angle (eq 3.32) and torques T1, T2, T (eq 3.28-3.30)."""
+    theta_s = (kstr * theta + k1 * theta_p1 + k2 * theta_p2) / (kstr + k1 + k2)
+    return theta_s, k1 * (theta_p1 - theta_s), k2 * (theta_p2 - theta_s), kstr * (theta_s - theta)
+
+
+@njit(cache=True, inline="always")
+def surface_acceleration(torque_inlbf, omega, hinge_moment_inlbf, inertia, damping):
+    """theta'' from I*theta'' + Bstr*theta' - T = -HM (eq 3.36)."""
+    return (torque_inlbf - damping * omega - hinge_moment_inlbf) / inertia
+
+
+def natural_frequency_hz(kstr, kl1, kl2, inertia):
+    """f_n = sqrt(Keq/I)/(2 pi), Keq = (1/Kstr + 1/(Kl1+Kl2))^-1 (eq 4.2-4.3)."""
+    keq = 1.0 / (1.0 / kstr + 1.0 / (kl1 + kl2))
+    return math.sqrt(keq / inertia) / (2.0 * math.pi)
