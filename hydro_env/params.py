@@ -18,6 +18,7 @@ import numpy as np
 
 from .plant import layout as L
 from .plant.surface import KINEMATICS_TABLE_POINTS, kinematics_table
+from .plant.valves import inverse_ramp_width
 from .plant.ehsv import pilot_stage_damping, pilot_stage_frequency_rad_s, torque_motor_gain_inlb_per_ma
 
 LANE_KEYS = (
@@ -350,6 +351,7 @@ class PlantParameters:
             lane[i, L.LP_PISTON_DAMPING] = v["piston_damping_lbf_s_per_in"][i]
             lane[i, L.LP_BACKLASH_HALF] = v["backlash_rad"][i] * half
             lane[i, L.LP_LUG_STIFFNESS] = v["lug_stiffness_inlbf_per_rad"][i]
+            lane[i, L.LP_INV_PISTON_MASS] = 1.0 / v["piston_mass_lbf_s2_per_in"][i]
         g = np.zeros(L.N_GLOBAL_PARAM)
         g[L.GP_DT] = v["substep_s"]
         g[L.GP_SUBSTEPS] = float(round(v["frame_period_s"] / v["substep_s"]))
@@ -415,8 +417,18 @@ class PlantParameters:
         g[L.GP_KIN_X0] = x0
         g[L.GP_KIN_INV_H] = (n - 1) / (x1 - x0)
         self.kin = np.stack([kinematics_table(lane[i, L.LP_NEUTRAL_LENGTH], lane[i, L.LP_HINGE_DISTANCE],
-                                              lane[i, L.LP_HORN_RADIUS], lane[i, L.LP_NEUTRAL_ANGLE], x0, x1, n)
+                                              lane[i, L.LP_HORN_RADIUS], lane[i, L.LP_NEUTRAL_ANGLE],
+                                              lane[i, L.LP_LUG_STIFFNESS], lane[i, L.LP_ACTUATOR_STIFFNESS], x0, x1, n)
                              for i in range(2)])
+        g[L.GP_INV_JA] = 1.0 / g[L.GP_JA]
+        g[L.GP_INV_SURF_INERTIA] = 1.0 / g[L.GP_SURF_INERTIA]
+        g[L.GP_INV_FLUID_TAU] = 1.0 / g[L.GP_FLUID_TAU]
+        ratio = v["check_valve_full_open_ratio"]
+        g[L.GP_INLET_INV_RAMP] = inverse_ramp_width(v["inlet_cracking_pressure_psi"], ratio)
+        g[L.GP_RETURN_INV_RAMP] = inverse_ramp_width(v["return_cracking_pressure_psi"], ratio)
+        g[L.GP_ANTICAV_INV_RAMP] = inverse_ramp_width(v["anticavitation_cracking_pressure_psi"], ratio)
+        g[L.GP_BETA_OVER_V_INLET] = v["bulk_modulus_psi"] / v["inlet_line_volume_in3"]
+        g[L.GP_BETA_OVER_V_RETURN] = v["bulk_modulus_psi"] / v["return_line_volume_in3"]
         return lane, g
 
     # ------------------------------------------------------------------ helpers

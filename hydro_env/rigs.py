@@ -14,7 +14,7 @@ from .plant.ehsv import armature_acceleration, pilot_stage_jerk
 from .plant.surface import backlash_output, real_kinematics, surface_acceleration, surface_torques
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _ehsv_sine(kt, ja, r, b, kf, kqp_av, whp, zhp, amp_ma, freq_hz, t_end, dt, t_from):
     """RK4 on the first stage (eq 3.13-3.15) driven by i = amp*sin(wt); returns the Fourier coefficient
     of xv over [t_from, t_end) (whole periods) divided by that of the current."""
@@ -42,7 +42,7 @@ def _ehsv_sine(kt, ja, r, b, kf, kqp_av, whp, zhp, amp_ma, freq_hz, t_end, dt, t
                 tt, y = t + dt, s + dt * k[2]
             cur = amp_ma * math.sin(w * tt)
             k[st, 0] = y[1]
-            k[st, 1] = armature_acceleration(cur, y[0], y[2], kt, ja, r, b, kf)
+            k[st, 1] = armature_acceleration(cur, y[0], y[2], kt, 1.0 / ja, r, b, kf)
             k[st, 2] = y[3]
             k[st, 3] = y[4]
             k[st, 4] = pilot_stage_jerk(y[0], y[3], y[4], r, kqp_av, whp, zhp)
@@ -72,7 +72,7 @@ def ehsv_frequency_response(params: PlantParameters, freqs_hz, amplitude_ma: flo
     return np.array(mags), np.array(phases)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _surface_sine(lp, gp, amp_in, freq_hz, t_end, dt, t_from, damping):
     """Both rams driven with xp = amp*sin(wt) into the surface block alone (3.2.3); RK4 on (theta, omega).
 
@@ -116,7 +116,7 @@ def _surface_sine(lp, gp, amp_in, freq_hz, t_end, dt, t_from, damping):
             b2 = backlash_output(p2, bl2, lp[1, L.LP_BACKLASH_HALF])
             _ts, _t1, _t2, tq = surface_torques(y0, b1, b2, kl1, kl2, kstr)
             ka[st] = y1
-            kb[st] = surface_acceleration(tq, y1, 0.0, inertia, damping)
+            kb[st] = surface_acceleration(tq, y1, 0.0, 1.0 / inertia, damping)
         th += dt / 6.0 * (ka[0] + 2 * ka[1] + 2 * ka[2] + ka[3])
         om += dt / 6.0 * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
         xp = amp_in * math.sin(w * (t + dt))

@@ -13,14 +13,15 @@ from hydro_env.plant.electronics import first_order_rate, pid_step, ram_command_
 from hydro_env.plant.orifice import orifice_flow_in3_s
 from hydro_env.plant.surface import (backlash_output, kinematics_lookup, natural_frequency_hz, real_kinematics,
                                      series_stiffness, surface_torques)
-from hydro_env.plant.valves import check_valve_discharge_coefficient, check_valve_flow_in3_s
+from hydro_env.plant.valves import check_valve_discharge_coefficient, check_valve_flow_in3_s, inverse_ramp_width
 
 K_RHO = math.sqrt(2.0 / 8.965e-5)
 
 
 # ---------------------------------------------------------------- valves and orifices (eq 3.9, Fig 3-16)
 def test_check_valve_discharge_law():
-    pc, cdm, ratio = 5.0, 0.67, 2.0
+    pc, cdm = 5.0, 0.67
+    ratio = inverse_ramp_width(pc, 2.0)
     assert check_valve_discharge_coefficient(4.9, pc, cdm, ratio) == 0.0
     assert check_valve_discharge_coefficient(5.0, pc, cdm, ratio) == 0.0
     assert check_valve_discharge_coefficient(7.5, pc, cdm, ratio) == pytest.approx(0.335)
@@ -36,16 +37,24 @@ def test_check_valve_discharge_law():
 
 def test_orifice_regularisation():
     cd, a, ptr = 0.67, 1e-3, 1.0
-    exact = cd * a * K_RHO * math.sqrt(1450.0)
-    q = orifice_flow_in3_s(cd, a, 1450.0, K_RHO, ptr)
-    assert q == pytest.approx(exact, rel=1e-3)  # 0.03 % low at the working drop
-    assert q < exact
-    assert orifice_flow_in3_s(cd, a, -1450.0, K_RHO, ptr) == pytest.approx(-q)  # odd
+    k = cd * a * K_RHO
+    # exact square-root law above the transition pressure
+    for dp in (1.0, 3.0, 1450.0):
+        assert orifice_flow_in3_s(cd, a, dp, K_RHO, ptr) == pytest.approx(k * math.sqrt(dp), rel=1e-14)
+    assert orifice_flow_in3_s(cd, a, -1450.0, K_RHO, ptr) == pytest.approx(-k * math.sqrt(1450.0))  # odd
     assert orifice_flow_in3_s(cd, a, 0.0, K_RHO, ptr) == 0.0
-    # finite laminar slope at zero
-    h = 1e-6
-    slope = (orifice_flow_in3_s(cd, a, h, K_RHO, ptr) - orifice_flow_in3_s(cd, a, -h, K_RHO, ptr)) / (2 * h)
-    assert slope == pytest.approx(cd * a * K_RHO / math.sqrt(ptr), rel=1e-4)
+    # finite laminar slope at zero, 1.25 k / sqrt(ptr)
+    h = 1e-7
+    slope0 = (orifice_flow_in3_s(cd, a, h, K_RHO, ptr) - orifice_flow_in3_s(cd, a, -h, K_RHO, ptr)) / (2 * h)
+    assert slope0 == pytest.approx(1.25 * k / math.sqrt(ptr), rel=1e-6)
+    # C1 at the transition: value and slope continuous
+    for p_tr in (1.0, 4.0):
+        lo = orifice_flow_in3_s(cd, a, p_tr - 1e-9, K_RHO, p_tr)
+        hi = orifice_flow_in3_s(cd, a, p_tr + 1e-9, K_RHO, p_tr)
+        assert lo == pytest.approx(hi, rel=1e-7)
+        s_lo = (orifice_flow_in3_s(cd, a, p_tr - 1e-6, K_RHO, p_tr) - orifice_flow_in3_s(cd, a, p_tr - 2e-6, K_RHO, p_tr)) / 1e-6
+        s_hi = (orifice_flow_in3_s(cd, a, p_tr + 2e-6, K_RHO, p_tr) - orifice_flow_in3_s(cd, a, p_tr + 1e-6, K_RHO, p_tr)) / 1e-6
+        assert s_lo == pytest.approx(s_hi, rel=1e-4)
     # monotone in dp
     dps = np.linspace(-50, 50, 1001)
     qs = np.array([orifice_flow_in3_s(cd, a, dp, K_RHO, ptr) for dp in dps])
@@ -97,10 +106,11 @@ def test_kinematics_table_matches_law_of_cosines():
     p = PlantParameters()
     rng = np.random.default_rng(0)
     for xp in rng.uniform(-1.5, 2.0, 200):
-        th, arm = kinematics_lookup(p.kin, 0, xp, p.glob[L.GP_KIN_X0], p.glob[L.GP_KIN_INV_H])
+        th, inv_arm, k_chain = kinematics_lookup(p.kin, 0, xp, p.glob[L.GP_KIN_X0], p.glob[L.GP_KIN_INV_H])
         th_e, arm_e = real_kinematics(xp, 12.0, 13.0, 4.0, p.lane[0, L.LP_NEUTRAL_ANGLE])
         assert abs(th - th_e) < 1e-8
-        assert abs(arm - arm_e) < 1e-6
+        assert abs(1.0 / inv_arm - arm_e) < 1e-6
+        assert k_chain == pytest.approx(series_stiffness(1.5e6, 2e5, arm_e), rel=1e-6)
     # largest horn arm ~4 in near 5 deg (Fig 4-4)
     xs = np.linspace(-1.0, 1.7, 2000)
     arms = [real_kinematics(x, 12.0, 13.0, 4.0, p.lane[0, L.LP_NEUTRAL_ANGLE])[1] for x in xs]

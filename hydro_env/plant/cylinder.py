@@ -11,22 +11,22 @@ End stops: penalty spring Kst beyond Xpmax / Xpmin with a contact damper (Hopsan
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def chamber_volumes_in3(v01, v02, area_in2, xp_in):
     """V1 = V01 + Ap*xp, V2 = V02 - Ap*xp (eq 3.22-3.23)."""
     return v01 + area_in2 * xp_in, v02 - area_in2 * xp_in
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def chamber_pressure_rate_psi_s(bulk_modulus_psi, volume_in3, net_flow_in3_s, pressure_psi, floor_psi):
     """dP/dt = beta/V * Q_net (eq 3.24-3.25); held at the cavitation floor when below it and falling."""
-    rate = bulk_modulus_psi / volume_in3 * net_flow_in3_s
+    rate = bulk_modulus_psi * net_flow_in3_s / volume_in3
     if pressure_psi <= floor_psi and rate < 0.0:
         return 0.0
     return rate
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def friction_force_lbf(velocity_in_s, friction_lbf, velocity_band_in_s):
     """Smoothed Coulomb friction (3.2.2.2, Ffric): saturated viscous law."""
     s = velocity_in_s / velocity_band_in_s
@@ -37,7 +37,7 @@ def friction_force_lbf(velocity_in_s, friction_lbf, velocity_band_in_s):
     return friction_lbf * s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def end_stop_force_lbf(xp_in, vp_in_s, xp_max, xp_min, stiffness, damping):
     """Structural end stops (Fig 3-33): penalty spring and contact damper beyond the stroke."""
     if xp_in > xp_max:
@@ -49,7 +49,7 @@ def end_stop_force_lbf(xp_in, vp_in_s, xp_max, xp_min, stiffness, damping):
     return 0.0
 
 
-@njit(cache=True, inline="always")
-def piston_acceleration(p1, p2, vp, area, mass, damping, friction, load_lbf, stop_force):
-    """xp'' from eq 3.27 (stiffness term handled as series Ka, see module doc)."""
-    return (area * (p1 - p2) - damping * vp - friction - load_lbf + stop_force) / mass
+@njit(cache=True, error_model="numpy", inline="always")
+def piston_acceleration(p1, p2, vp, area, inv_mass, damping, friction, load_lbf, stop_force):
+    """xp'' from eq 3.27 (stiffness term handled as series Ka, see module doc); inv_mass = 1/Mp."""
+    return (area * (p1 - p2) - damping * vp - friction - load_lbf + stop_force) * inv_mass

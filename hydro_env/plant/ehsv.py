@@ -22,7 +22,7 @@ from numba import njit
 from .orifice import orifice_flow_in3_s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def torque_motor_gain_inlb_per_ma(armature_radius_in, air_gap_in, coil_turns, magnet_flux_maxwell):
     """Kt = 4.43e-8 * 4 * (a/g) * Nc * phi (Load_Parameters.m), read as in.lbf per mA (MODEL_NOTES)."""
     return 4.43e-8 * 4.0 * (armature_radius_in / air_gap_in) * coil_turns * magnet_flux_maxwell
@@ -38,20 +38,20 @@ def pilot_stage_damping(whp_rad_s, kcp, spool_mass, spool_area_in2):
     return whp_rad_s * kcp * spool_mass / (2.0 * spool_area_in2 ** 2)
 
 
-@njit(cache=True, inline="always")
-def armature_acceleration(current_ma, theta_rad, spool_in, kt, ja, r_in, b_in, kf):
-    """theta'' from eq 3.13 (K_an = 0, nozzle term neglected)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def armature_acceleration(current_ma, theta_rad, spool_in, kt, inv_ja, r_in, b_in, kf):
+    """theta'' from eq 3.13 (K_an = 0, nozzle term neglected); inv_ja = 1/Ja."""
     rb = r_in + b_in
-    return (kt * current_ma - rb * kf * (rb * theta_rad + spool_in)) / ja
+    return (kt * current_ma - rb * kf * (rb * theta_rad + spool_in)) * inv_ja
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def pilot_stage_jerk(theta_rad, spool_v, spool_a, r_in, kqp_over_av, whp, zhp):
     """v'' of the pilot stage, eq 3.15 with xf = r*theta."""
     return whp * whp * (kqp_over_av * r_in * theta_rad - spool_v) - 2.0 * zhp * whp * spool_a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def slot_area_in2(opening_in, overlap_in, slot_length_in, slot_width_in):
     """Open area of one rectangular slot (Fig 3-28): width * clamp(opening - Xov, 0, Xlength)."""
     o = opening_in - overlap_in
@@ -62,7 +62,7 @@ def slot_area_in2(opening_in, overlap_in, slot_length_in, slot_width_in):
     return slot_width_in * o
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def spool_flows(xv, ps, pt, p1, p2, overlap, slot_length, slot_width, al1, al2, al3, al4, al5,
                 cd, k_rho, p_tr):
     """Land flows QL1..QL5, in3/s, for spool position xv (eq 3.16-3.19 paths).

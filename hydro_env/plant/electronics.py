@@ -17,13 +17,13 @@ import math
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def first_order_rate(input_value, state, corner_rad_s):
     """d(state)/dt of a unit-gain first-order low pass (LVDT 3.2.1.1, servo-amp 3.2.1.4)."""
     return (input_value - state) * corner_rad_s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def rate_limit(command, previous, rate_limit_per_s, frame_period_s):
     """Rate limit block (3.2.1.3.1, Fig 3-8)."""
     step = rate_limit_per_s * frame_period_s
@@ -35,7 +35,7 @@ def rate_limit(command, previous, rate_limit_per_s, frame_period_s):
     return previous + delta
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def clamp(value, lo, hi):
     if value > hi:
         return hi
@@ -44,7 +44,7 @@ def clamp(value, lo, hi):
     return value
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def ram_command_in(theta_cmd_deg, neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad):
     """Kinematics block (eq 3.8) after the sign inversion of Fig 3-7: aircraft degrees -> ram inches."""
     theta = -theta_cmd_deg * math.pi / 180.0
@@ -52,7 +52,7 @@ def ram_command_in(theta_cmd_deg, neutral_length_in, hinge_distance_in, horn_rad
     return math.sqrt(c * c + r * r - 2.0 * c * r * math.cos(neutral_angle_rad + theta)) - neutral_length_in
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def pid_step(error, previous_error, integral, kp, ki, kd, integral_limit, current_limit, frame_period_s,
              form, output_gain):
     """One 500 Hz step of the discrete PID (3.2.1.3.3). Returns (current_mA, new_integral)."""

@@ -16,8 +16,7 @@ from .ehsv import armature_acceleration, pilot_stage_jerk, spool_flows
 from .electronics import clamp, first_order_rate, pid_step, ram_command_in, rate_limit
 from .orifice import orifice_flow_in3_s
 from .supply import supply_pressure_rate_psi_s
-from .surface import (backlash_output, kinematics_lookup, series_stiffness, surface_acceleration,
-                      surface_torques)
+from .surface import backlash_output, kinematics_lookup, surface_acceleration, surface_torques
 from .valves import check_valve_flow_in3_s, line_pressure_rate_psi_s
 
 
@@ -30,20 +29,17 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
     floor = gp[L.GP_CAVITATION_P]
     cv_area = gp[L.GP_CV_AREA]
     cv_cd = gp[L.GP_CV_CD_MAX]
-    cv_ratio = gp[L.GP_CV_FULL_OPEN_RATIO]
     theta = x[L.S_THETA]
     omega = x[L.S_OMEGA]
 
-    # ---- surface kinematics and loads first (3.2.3): the loads feed back into both pistons
-    thp1, arm1 = kinematics_lookup(kin, 0, x[L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
-    thp2, arm2 = kinematics_lookup(kin, 1, x[L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
+    # ---- surface (3.2.3): real kinematics, backlash, lug/spar/surface torques; loads close the loop
+    thp1, inv_arm1, k1 = kinematics_lookup(kin, 0, x[L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
+    thp2, inv_arm2, k2 = kinematics_lookup(kin, 1, x[L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
     b1 = backlash_output(thp1, d[L.D_LANE0 + L.DL_BACKLASH_OUT], lp[0, L.LP_BACKLASH_HALF])
     b2 = backlash_output(thp2, d[L.D_LANE0 + L.N_LANE_DISC + L.DL_BACKLASH_OUT], lp[1, L.LP_BACKLASH_HALF])
-    k1 = series_stiffness(lp[0, L.LP_LUG_STIFFNESS], lp[0, L.LP_ACTUATOR_STIFFNESS], arm1)
-    k2 = series_stiffness(lp[1, L.LP_LUG_STIFFNESS], lp[1, L.LP_ACTUATOR_STIFFNESS], arm2)
     theta_s, t1, t2, t_surf = surface_torques(theta, b1, b2, k1, k2, gp[L.GP_SURF_STIFFNESS])
     dx[L.S_THETA] = omega
-    dx[L.S_OMEGA] = surface_acceleration(t_surf, omega, hinge_moment, gp[L.GP_SURF_INERTIA],
+    dx[L.S_OMEGA] = surface_acceleration(t_surf, omega, hinge_moment, gp[L.GP_INV_SURF_INERTIA],
                                          gp[L.GP_SURF_DAMPING])
     aux[L.A_SPAR_ANGLE] = theta_s
     aux[L.A_RAM_ANGLE] = thp1
@@ -51,10 +47,7 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
 
     for lane in range(2):
         o = lane * L.N_LANE_STATE
-        if lane == 0:
-            load = t1 / arm1
-        else:
-            load = t2 / arm2
+        load = t1 * inv_arm1 if lane == 0 else t2 * inv_arm2  # Fr = T / arm
         aux[L.A_LOAD + lane] = load
         ps_sup = x[o + L.S_SUPPLY_P]
         ps = x[o + L.S_INLET_P]
@@ -65,23 +58,26 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
         vp = x[o + L.S_VP]
 
         # ---- supply (3.1) and inlet check valve (eq 3.9-3.11)
-        qs_cv = check_valve_flow_in3_s(cv_area, ps_sup, ps, gp[L.GP_INLET_CRACK], cv_cd, cv_ratio, k_rho)
+        qs_cv = check_valve_flow_in3_s(cv_area, ps_sup, ps, gp[L.GP_INLET_CRACK], cv_cd, gp[L.GP_INLET_INV_RAMP], k_rho)
         dx[o + L.S_SUPPLY_P] = supply_pressure_rate_psi_s(lp[lane, L.LP_SUPPLY_PRESSURE],
                                                           lp[lane, L.LP_SUPPLY_LOSS_GAIN], qs_cv, ps_sup,
-                                                          gp[L.GP_FLUID_TAU])
+                                                          gp[L.GP_INV_FLUID_TAU])
         # ---- EHSV second stage (eq 3.16-3.19)
         q1, q2, qs_ehsv, qt_ehsv = spool_flows(
             x[o + L.S_SPOOL_X], ps, pt, p1, p2, gp[L.GP_OVERLAP], gp[L.GP_SLOT_LENGTH], gp[L.GP_SLOT_WIDTH],
             gp[L.GP_ALEAK1], gp[L.GP_ALEAK1 + 1], gp[L.GP_ALEAK1 + 2], gp[L.GP_ALEAK1 + 3], gp[L.GP_ALEAK5],
             cd, k_rho, p_tr)
-        dx[o + L.S_INLET_P] = line_pressure_rate_psi_s(beta, gp[L.GP_INLET_VOLUME], qs_cv - qs_ehsv)
+        dpi = line_pressure_rate_psi_s(gp[L.GP_BETA_OVER_V_INLET], qs_cv - qs_ehsv)
+        if ps <= floor and dpi < 0.0:
+            dpi = 0.0
+        dx[o + L.S_INLET_P] = dpi
 
         # ---- chambers (eq 3.20-3.25) with leakage and anti-cavitation valves
         q_int = orifice_flow_in3_s(cd, gp[L.GP_AINT], p1 - p2, k_rho, p_tr)
         q_ext1 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p1, k_rho, p_tr)
         q_ext2 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p2, k_rho, p_tr)
-        q_ac1 = check_valve_flow_in3_s(cv_area, pt, p1, gp[L.GP_ANTICAV_CRACK], cv_cd, cv_ratio, k_rho)
-        q_ac2 = check_valve_flow_in3_s(cv_area, pt, p2, gp[L.GP_ANTICAV_CRACK], cv_cd, cv_ratio, k_rho)
+        q_ac1 = check_valve_flow_in3_s(cv_area, pt, p1, gp[L.GP_ANTICAV_CRACK], cv_cd, gp[L.GP_ANTICAV_INV_RAMP], k_rho)
+        q_ac2 = check_valve_flow_in3_s(cv_area, pt, p2, gp[L.GP_ANTICAV_CRACK], cv_cd, gp[L.GP_ANTICAV_INV_RAMP], k_rho)
         area = lp[lane, L.LP_PISTON_AREA]
         v1, v2 = chamber_volumes_in3(lp[lane, L.LP_V01], lp[lane, L.LP_V02], area, xp)
         dx[o + L.S_P1] = chamber_pressure_rate_psi_s(beta, v1, q1 - area * vp - q_int - q_ext1 + q_ac1, p1, floor)
@@ -89,13 +85,11 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
 
         # ---- return line and return check valve (eq 3.12)
         qt_cv = check_valve_flow_in3_s(cv_area, pt, gp[L.GP_SYSTEM_RETURN_P], gp[L.GP_RETURN_CRACK], cv_cd,
-                                       cv_ratio, k_rho)
-        dx[o + L.S_RETURN_P] = line_pressure_rate_psi_s(beta, gp[L.GP_RETURN_VOLUME],
-                                                        qt_ehsv - qt_cv - q_ac1 - q_ac2)
-        if pt <= floor and dx[o + L.S_RETURN_P] < 0.0:
-            dx[o + L.S_RETURN_P] = 0.0
-        if ps <= floor and dx[o + L.S_INLET_P] < 0.0:
-            dx[o + L.S_INLET_P] = 0.0
+                                       gp[L.GP_RETURN_INV_RAMP], k_rho)
+        dpt = line_pressure_rate_psi_s(gp[L.GP_BETA_OVER_V_RETURN], qt_ehsv - qt_cv - q_ac1 - q_ac2)
+        if pt <= floor and dpt < 0.0:
+            dpt = 0.0
+        dx[o + L.S_RETURN_P] = dpt
         aux[L.A_SUPPLY_FLOW + lane] = qs_cv
         aux[L.A_RETURN_FLOW + lane] = qt_cv
         aux[L.A_ANTICAV_FLOW + lane] = q_ac1 + q_ac2
@@ -106,14 +100,14 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
         stop = end_stop_force_lbf(xp, vp, gp[L.GP_XP_MAX], gp[L.GP_XP_MIN], gp[L.GP_STOP_STIFFNESS],
                                   gp[L.GP_STOP_DAMPING])
         dx[o + L.S_XP] = vp
-        dx[o + L.S_VP] = piston_acceleration(p1, p2, vp, area, lp[lane, L.LP_PISTON_MASS],
+        dx[o + L.S_VP] = piston_acceleration(p1, p2, vp, area, lp[lane, L.LP_INV_PISTON_MASS],
                                              lp[lane, L.LP_PISTON_DAMPING], fric, load, stop)
 
         # ---- EHSV first stage (eq 3.13-3.15)
         current = x[o + L.S_CURRENT]
         dx[o + L.S_ARM_ANGLE] = x[o + L.S_ARM_RATE]
         dx[o + L.S_ARM_RATE] = armature_acceleration(current, x[o + L.S_ARM_ANGLE], x[o + L.S_SPOOL_X], gp[L.GP_KT],
-                                                     gp[L.GP_JA], gp[L.GP_FLAPPER_R], gp[L.GP_SPOOL_B],
+                                                     gp[L.GP_INV_JA], gp[L.GP_FLAPPER_R], gp[L.GP_SPOOL_B],
                                                      lp[lane, L.LP_FEEDBACK_SPRING])
         dx[o + L.S_SPOOL_X] = x[o + L.S_SPOOL_V]
         dx[o + L.S_SPOOL_V] = x[o + L.S_SPOOL_A]
@@ -126,44 +120,20 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
         dx[o + L.S_LVDT] = first_order_rate(xp, x[o + L.S_LVDT], gp[L.GP_LVDT_WC])
 
 
-# one body, two compiled forms: inlined into the symplectic-Euler sub-step (no call overhead in the
-# hot loop), and a normal function for the Runge-Kutta references and for recording
-derivatives = njit(cache=True)(_derivatives)
-_derivatives_inline = njit(cache=True, inline="always")(_derivatives)
+derivatives = njit(cache=True, error_model="numpy")(_derivatives)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _commit_backlash(x, d, lp, gp, kin):
     """Commit the backlash (play operator) outputs at the new ram positions (3.2.3)."""
     for lane in range(2):
-        th, _arm = kinematics_lookup(kin, lane, x[lane * L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0],
+        th, _inv_arm, _k = kinematics_lookup(kin, lane, x[lane * L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0],
                                      gp[L.GP_KIN_INV_H])
         j = L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_BACKLASH_OUT
         d[j] = backlash_output(th, d[j], lp[lane, L.LP_BACKLASH_HALF])
 
 
-@njit(cache=True, inline="always")
-def substep_symplectic_euler(x, d, lp, gp, kin, hinge_moment, dx, aux):
-    """Semi-implicit (symplectic) Euler, one derivative evaluation: rates are advanced first and the
-    positions integrate the new rates (piston, surface, armature, spool chain), so the undamped
-    armature mode (~760 Hz) stays neutrally stable; pressures and filters are forward Euler."""
-    dt = gp[L.GP_DT]
-    _derivatives_inline(x, d, lp, gp, kin, hinge_moment, dx, aux)
-    for i in range(x.shape[0]):
-        x[i] += dt * dx[i]
-    dt2 = dt * dt
-    for lane in range(2):
-        o = lane * L.N_LANE_STATE
-        x[o + L.S_XP] += dt2 * dx[o + L.S_VP]
-        x[o + L.S_ARM_ANGLE] += dt2 * dx[o + L.S_ARM_RATE]
-        # spool chain xv' = v, v' = a, a' = jerk: v uses the new a, xv the new v
-        x[o + L.S_SPOOL_V] += dt2 * dx[o + L.S_SPOOL_A]
-        x[o + L.S_SPOOL_X] += dt2 * (dx[o + L.S_SPOOL_V] + dt * dx[o + L.S_SPOOL_A])
-    x[L.S_THETA] += dt2 * dx[L.S_OMEGA]
-    _commit_backlash(x, d, lp, gp, kin)
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, order):
     """Heun (order 2) or classic RK4 (order 4): the references for the convergence checks."""
     dt = gp[L.GP_DT]
@@ -195,22 +165,7 @@ def substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, order):
     _commit_backlash(x, d, lp, gp, kin)
 
 
-@njit(cache=True)
-def integrate_substep(x, d, lp, gp, kin, hinge_moment, dx, aux, work):
-    """One fixed sub-step with the integrator gp[GP_INTEGRATOR] (0: symplectic Euler, 1: Heun,
-    2: RK4); updates x in place. ``dx`` (N_STATE) and ``work`` (6, N_STATE, Heun/RK4 only) are
-    preallocated scratch arrays: nothing is allocated per step. The backlash play operator is
-    evaluated inside every stage from the committed output and committed after the step."""
-    method = gp[L.GP_INTEGRATOR]
-    if method == 0.0:
-        substep_symplectic_euler(x, d, lp, gp, kin, hinge_moment, dx, aux)
-    elif method == 1.0:
-        substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, 2)
-    else:
-        substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, 4)
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def computer_frame(x, d, lp, gp, theta_cmd_deg):
     """The 500 Hz flight-control computer (3.2.1): ADC, command path, PID, DAC, for both lanes."""
     ts = gp[L.GP_FRAME_PERIOD]
@@ -254,7 +209,7 @@ SIG_SPAR_DEG = 30
 N_SIG = 31
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def record(x, d, aux, t, row):
     row[SIG_TIME] = t
     row[SIG_SURFACE_DEG] = -x[L.S_THETA] * 180.0 / math.pi
@@ -279,7 +234,7 @@ def record(x, d, aux, t, row):
     row[SIG_SPAR_DEG] = -aux[L.A_SPAR_ANGLE] * 180.0 / math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def first_nonfinite(x):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -287,7 +242,7 @@ def first_nonfinite(x):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux, work, out, decimation,
                    out_start):
     """Run ``len(theta_cmd_deg)`` computer frames; command and hinge moment are given per frame.
@@ -298,6 +253,10 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
     """
     nsub = int(gp[L.GP_SUBSTEPS])
     dt = gp[L.GP_DT]
+    dt2 = dt * dt
+    n_state = x.shape[0]
+    method = gp[L.GP_INTEGRATOR]  # 0: symplectic Euler, 1: Heun, 2: RK4
+    euler = method == 0.0
     n_frames = theta_cmd_deg.shape[0]
     row = out_start
     n_rows = out.shape[0]
@@ -311,7 +270,25 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
                 derivatives(x, d, lp, gp, kin, hm, dx, aux)
                 record(x, d, aux, (frame * nsub + j) * dt, out[row])
                 row += 1
-            integrate_substep(x, d, lp, gp, kin, hm, dx, aux, work)
+            if euler:
+                # Semi-implicit (symplectic) Euler, one derivative evaluation: the rates advance
+                # first and the positions integrate the new rates (piston, surface, armature, spool
+                # chain xv' = v, v' = a, a' = jerk), so the undamped armature mode (~760 Hz) stays
+                # neutrally stable; pressures and filters are forward Euler. Written out here: a
+                # function call per sub-step measurably costs more than the step itself.
+                derivatives(x, d, lp, gp, kin, hm, dx, aux)
+                for i in range(n_state):
+                    x[i] += dt * dx[i]
+                for lane in range(2):
+                    o = lane * L.N_LANE_STATE
+                    x[o + L.S_XP] += dt2 * dx[o + L.S_VP]
+                    x[o + L.S_ARM_ANGLE] += dt2 * dx[o + L.S_ARM_RATE]
+                    x[o + L.S_SPOOL_V] += dt2 * dx[o + L.S_SPOOL_A]
+                    x[o + L.S_SPOOL_X] += dt2 * (dx[o + L.S_SPOOL_V] + dt * dx[o + L.S_SPOOL_A])
+                x[L.S_THETA] += dt2 * dx[L.S_OMEGA]
+                _commit_backlash(x, d, lp, gp, kin)
+            else:
+                substep_runge_kutta(x, d, lp, gp, kin, hm, aux, work, 2 if method == 1.0 else 4)
         d[L.D_FRAME] = frame + 1.0
         bad = first_nonfinite(x)
         if bad >= 0:

@@ -85,7 +85,8 @@ LP_PISTON_MASS = 15  # lbf.s2/in
 LP_PISTON_DAMPING = 16  # lbf.s/in
 LP_BACKLASH_HALF = 17  # rad (half width of the play)
 LP_LUG_STIFFNESS = 18  # lbf.in/rad
-N_LANE_PARAM = 19
+LP_INV_PISTON_MASS = 19  # in/(lbf.s2), derived
+N_LANE_PARAM = 20
 
 # ---------------------------------------------------------------- global parameters
 GP_DT = 0  # integrator sub-step, s
@@ -147,7 +148,16 @@ GP_CAVITATION_P = 58  # psi, pressure floor of the chambers and lines
 GP_INTEGRATOR = 59  # 0: semi-implicit (symplectic) Euler, 1: Heun (RK2), 2: classic RK4
 GP_KIN_X0 = 60  # start of the kinematics table grid, in
 GP_KIN_INV_H = 61  # 1 / grid spacing, 1/in
-N_GLOBAL_PARAM = 62
+# derived reciprocals (multiplications instead of divisions in the hot loop)
+GP_INV_JA = 62
+GP_INV_SURF_INERTIA = 63
+GP_INV_FLUID_TAU = 64
+GP_INLET_INV_RAMP = 65  # 1/psi, check valves: 1 / ((ratio - 1) * P_crack)
+GP_RETURN_INV_RAMP = 66
+GP_ANTICAV_INV_RAMP = 67
+GP_BETA_OVER_V_INLET = 68  # psi/in3
+GP_BETA_OVER_V_RETURN = 69
+N_GLOBAL_PARAM = 70
 
 INTEGRATORS = ("symplectic_euler", "heun", "rk4")
 

@@ -1,20 +1,28 @@
 """Regularised turbulent orifice law shared by every fixed and variable orifice (eq 3.9).
 
 q = Cd * A * sqrt(2 |dp| / rho) * sign(dp) has an infinite slope at dp = 0, which a fixed-step
-explicit integrator cannot take. As in Modelica (regRoot), Simscape and Hopsan, the law is given a
-laminar slope near zero:
+explicit integrator cannot take. As in Hopsan's and Modelica's regularised square roots, the law
+is kept exact for |dp| >= p_tr and replaced below it by the odd cubic that matches its value and
+slope at |dp| = p_tr (a finite laminar slope 1.25 * Cd A sqrt(2/rho) / sqrt(p_tr) at zero):
 
-    q = Cd * A * sqrt(2/rho) * dp / sqrt(|dp| + p_tr)
+    q / (Cd A sqrt(2/rho)) = sign(dp) sqrt(|dp|)                       for |dp| >= p_tr
+                           = (5/4) dp / sqrt(p_tr) - (1/4) dp^3 / p_tr^(5/2)   otherwise
 
-With p_tr = 1 psi the flow at the EHSV's working drop (~1450 psi) is 0.03 % below the square-root
-law, and the slope at dp = 0 is finite (Cd A sqrt(2/rho) / sqrt(p_tr)).
+It costs one square root and no division.
 """
 import math
 
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def orifice_flow_in3_s(cd, area_in2, dp_psi, sqrt_2_over_rho, p_transition_psi):
-    """Signed flow through a fixed orifice, in3/s (eq 3.9, regularised)."""
-    return cd * area_in2 * sqrt_2_over_rho * dp_psi / math.sqrt(abs(dp_psi) + p_transition_psi)
+    """Signed flow through a fixed orifice, in3/s (eq 3.9, regularised below p_transition_psi)."""
+    k = cd * area_in2 * sqrt_2_over_rho
+    if dp_psi >= p_transition_psi:
+        return k * math.sqrt(dp_psi)
+    if dp_psi <= -p_transition_psi:
+        return -k * math.sqrt(-dp_psi)
+    s = math.sqrt(p_transition_psi)
+    u = dp_psi / p_transition_psi
+    return k * s * u * (1.25 - 0.25 * u * u)

@@ -9,9 +9,9 @@ tau = 0.37/75 = 4.9 ms. We use tau = 5 ms (docs/parameters.md). The return press
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def supply_pressure_rate_psi_s(supply_pressure_psi, loss_gain_psi_s_per_in3, supply_flow_in3_s,
-                               filtered_pressure_psi, fluid_inertia_tau_s):
-    """d(Ps_out)/dt of the fluid-inertia low pass (3.1)."""
+                               filtered_pressure_psi, inv_fluid_inertia_tau):
+    """d(Ps_out)/dt of the fluid-inertia low pass (3.1); inv_fluid_inertia_tau = 1/tau, 1/s."""
     target = supply_pressure_psi - loss_gain_psi_s_per_in3 * supply_flow_in3_s
-    return (target - filtered_pressure_psi) / fluid_inertia_tau_s
+    return (target - filtered_pressure_psi) * inv_fluid_inertia_tau

@@ -18,7 +18,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def law_of_cosines_angle_rad(length_in, hinge_distance_in, horn_radius_in):
     """theta = acos((C^2 + R^2 - L^2) / (2 C R)) (eq 3.38)."""
     c = (hinge_distance_in * hinge_distance_in + horn_radius_in * horn_radius_in - length_in * length_in) / (
@@ -30,7 +30,7 @@ def law_of_cosines_angle_rad(length_in, hinge_distance_in, horn_radius_in):
     return math.acos(c)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def real_kinematics(xp_in, neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad):
     """Actuator angle theta_p (rad, from neutral) and effective horn arm (in) for ram position xp (Fig 3-36)."""
     length = neutral_length_in + xp_in
@@ -42,26 +42,30 @@ def real_kinematics(xp_in, neutral_length_in, hinge_distance_in, horn_radius_in,
 KINEMATICS_TABLE_POINTS = 4097
 
 
-def kinematics_table(neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad, x_start_in,
-                     x_end_in, n=KINEMATICS_TABLE_POINTS):
-    """theta_p(xp) and arm(xp) of eq 3.37-3.38 tabulated on a uniform grid (rows: theta_p, arm).
+def kinematics_table(neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad, lug_stiffness,
+                     actuator_stiffness, x_start_in, x_end_in, n=KINEMATICS_TABLE_POINTS):
+    """Real kinematics (eq 3.37-3.38) and the load chain of one actuator tabulated over the ram
+    position on a uniform grid. Rows: theta_p (rad), 1/arm (1/in), chain stiffness (lbf.in/rad).
 
-    The kernel interpolates linearly instead of calling acos/sin every derivative evaluation: with
-    4097 points over the stroke the error is below 1e-8 rad (a lug torque error below 0.02 lbf.in).
+    The kernel interpolates linearly instead of calling acos/sin and dividing at every derivative
+    evaluation: with 4097 points over the stroke the angle error is below 1e-8 rad (a lug torque
+    error below 0.02 lbf.in).
     """
     import numpy as np
     xs = np.linspace(x_start_in, x_end_in, n)
-    tab = np.empty((2, n))
+    tab = np.empty((3, n))
     for i, xp in enumerate(xs):
-        tab[0, i], tab[1, i] = real_kinematics(xp, neutral_length_in, hinge_distance_in, horn_radius_in,
-                                               neutral_angle_rad)
+        th, arm = real_kinematics(xp, neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad)
+        tab[0, i] = th
+        tab[1, i] = 1.0 / arm
+        tab[2, i] = series_stiffness(lug_stiffness, actuator_stiffness, arm)
     return tab
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematics_lookup(tables, lane, xp_in, x_start_in, inv_spacing):
-    """Linear interpolation in lane ``lane`` of stacked kinematics_tables, shape (2, 2, n), clamped at
-    its ends. Returns (theta_p, arm)."""
+    """Linear interpolation in lane ``lane`` of stacked kinematics_tables, shape (2, 3, n), clamped at
+    its ends. Returns (theta_p rad, 1/arm 1/in, chain stiffness lbf.in/rad)."""
     u = (xp_in - x_start_in) * inv_spacing
     n = tables.shape[2]
     if u < 0.0:
@@ -71,11 +75,12 @@ def kinematics_lookup(tables, lane, xp_in, x_start_in, inv_spacing):
     i = int(u)
     f = u - i
     th = tables[lane, 0, i] + f * (tables[lane, 0, i + 1] - tables[lane, 0, i])
-    arm = tables[lane, 1, i] + f * (tables[lane, 1, i + 1] - tables[lane, 1, i])
-    return th, arm
+    inv_arm = tables[lane, 1, i] + f * (tables[lane, 1, i + 1] - tables[lane, 1, i])
+    k_chain = tables[lane, 2, i] + f * (tables[lane, 2, i + 1] - tables[lane, 2, i])
+    return th, inv_arm, k_chain
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def backlash_output(input_value, previous_output, half_width):
     """Play operator (Simulink Backlash, total dead band 2*half_width)."""
     if input_value - previous_output > half_width:
@@ -85,7 +90,7 @@ def backlash_output(input_value, previous_output, half_width):
     return previous_output
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def series_stiffness(lug_stiffness_inlbf_rad, actuator_stiffness_lbf_in, arm_in):
     """Lug in series with the actuator's structural stiffness referred to the hinge (Ka*arm^2)."""
     if actuator_stiffness_lbf_in <= 0.0:  # 0 encodes 'rigid actuator' (surface block alone)
@@ -94,17 +99,17 @@ def series_stiffness(lug_stiffness_inlbf_rad, actuator_stiffness_lbf_in, arm_in)
     return 1.0 / (1.0 / lug_stiffness_inlbf_rad + 1.0 / ka_rot)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def surface_torques(theta, theta_p1, theta_p2, k1, k2, kstr):
     """Spar angle (eq 3.32) and torques T1, T2, T (eq 3.28-3.30)."""
     theta_s = (kstr * theta + k1 * theta_p1 + k2 * theta_p2) / (kstr + k1 + k2)
     return theta_s, k1 * (theta_p1 - theta_s), k2 * (theta_p2 - theta_s), kstr * (theta_s - theta)
 
 
-@njit(cache=True, inline="always")
-def surface_acceleration(torque_inlbf, omega, hinge_moment_inlbf, inertia, damping):
-    """theta'' from I*theta'' + Bstr*theta' - T = -HM (eq 3.36)."""
-    return (torque_inlbf - damping * omega - hinge_moment_inlbf) / inertia
+@njit(cache=True, error_model="numpy", inline="always")
+def surface_acceleration(torque_inlbf, omega, hinge_moment_inlbf, inv_inertia, damping):
+    """theta'' from I*theta'' + Bstr*theta' - T = -HM (eq 3.36); inv_inertia = 1/I."""
+    return (torque_inlbf - damping * omega - hinge_moment_inlbf) * inv_inertia
 
 
 def natural_frequency_hz(kstr, kl1, kl2, inertia):

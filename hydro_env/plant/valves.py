@@ -10,29 +10,34 @@ import math
 from numba import njit
 
 
-@njit(cache=True, inline="always")
-def check_valve_discharge_coefficient(dp_psi, p_crack_psi, cd_max, full_open_ratio):
-    """Variable discharge coefficient of Fig 3-16."""
+def inverse_ramp_width(p_crack_psi, full_open_ratio):
+    """1 / (pressure span over which Cd rises from 0 to Cd_max) = 1 / ((ratio - 1) * P_crack)."""
+    return 1.0 / ((full_open_ratio - 1.0) * p_crack_psi)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def check_valve_discharge_coefficient(dp_psi, p_crack_psi, cd_max, inv_ramp_width):
+    """Variable discharge coefficient of Fig 3-16 (inv_ramp_width from inverse_ramp_width)."""
     if dp_psi <= p_crack_psi:
         return 0.0
-    frac = (dp_psi - p_crack_psi) / ((full_open_ratio - 1.0) * p_crack_psi)
+    frac = (dp_psi - p_crack_psi) * inv_ramp_width
     if frac > 1.0:
         frac = 1.0
     return cd_max * frac
 
 
-@njit(cache=True, inline="always")
-def check_valve_flow_in3_s(area_in2, p_up_psi, p_down_psi, p_crack_psi, cd_max, full_open_ratio,
+@njit(cache=True, error_model="numpy", inline="always")
+def check_valve_flow_in3_s(area_in2, p_up_psi, p_down_psi, p_crack_psi, cd_max, inv_ramp_width,
                            sqrt_2_over_rho):
     """Flow from p_up to p_down through a check valve, in3/s (eq 3.9 with Fig 3-16's Cd)."""
     dp = p_up_psi - p_down_psi
-    cd = check_valve_discharge_coefficient(dp, p_crack_psi, cd_max, full_open_ratio)
+    cd = check_valve_discharge_coefficient(dp, p_crack_psi, cd_max, inv_ramp_width)
     if cd == 0.0:
         return 0.0
     return cd * area_in2 * sqrt_2_over_rho * math.sqrt(dp)
 
 
-@njit(cache=True, inline="always")
-def line_pressure_rate_psi_s(bulk_modulus_psi, volume_in3, net_flow_in3_s):
+@njit(cache=True, error_model="numpy", inline="always")
+def line_pressure_rate_psi_s(beta_over_volume, net_flow_in3_s):
     """Continuity in a fixed volume: dP/dt = beta/V * Q_net (eq 3.10 with dV/dt = 0, eq 3.11)."""
-    return bulk_modulus_psi / volume_in3 * net_flow_in3_s
+    return beta_over_volume * net_flow_in3_s
