@@ -10,6 +10,11 @@ def build_parser():
     v.add_argument("--json", metavar="FILE", help="write the rows as a JSON list")
     v.add_argument("--plots", metavar="DIR", help="write the thesis figures as PNG into DIR")
     v.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    c = sub.add_parser("calibrate", help="refit the loop-speed calibration (nominal STEP_P15/M25 and FR rows only)")
+    c.add_argument("--json", metavar="FILE", help="write the scan as JSON")
+    c.add_argument("--jobs", type=int, default=None)
+    cv = sub.add_parser("convergence", help="halve the integrator step and report how far each row moves")
+    cv.add_argument("--jobs", type=int, default=None)
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -21,6 +26,12 @@ def main(argv=None):
     if args.command in (None, "validate"):
         from .validate import main as vmain
         return vmain(getattr(args, "json", None), getattr(args, "plots", None), getattr(args, "jobs", None))
+    if args.command == "calibrate":
+        from .calibrate import main as cmain
+        return cmain(args.json, args.jobs)
+    if args.command == "convergence":
+        from .validate import convergence
+        return convergence(args.jobs)
     if args.command == "bench":
         from .bench import main as bmain
         return bmain(args.json, args.seconds)

@@ -176,7 +176,7 @@ def thesis_force_fight() -> dict[str, Any]:
 # The one named calibration (docs/validation.md): a reading of the discrete PID (Ki, Kd applied per
 # sample, as a PID built from unit delays) and a gain on the PID output, fitted on the nominal
 # STEP_P15_*, STEP_M25_* and FR_* rows only. Every other row is a prediction.
-CALIBRATION = {"pid_form": "per_sample", "pid_output_gain": 1.4}
+CALIBRATION = {"pid_form": "per_sample", "pid_output_gain": 1.43}  # python -m evaluate calibrate
 
 
 def calibrated(base: Mapping[str, Any] | None = None) -> dict[str, Any]:

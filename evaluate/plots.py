@@ -1,0 +1,133 @@
+"""Figures of the validation report, numbered as in the thesis (chapter 4), thesis values marked."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _thesis(records, rid):
+    for r in records:
+        if r["id"] == rid:
+            return r
+    raise KeyError(rid)
+
+
+def _step_figure(plt, traces, key, title, command, marks, path):
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    cal = traces[f"{key}_calibrated"]
+    lit = traces[f"{key}_literal"]
+    ax.plot(cal["time_s"], cal["command_deg"], color="0.6", lw=1, label="rate-limited command")
+    ax.plot(cal["time_s"], cal["surface_deg"], lw=1.8, label="surface (calibrated)")
+    ax.plot(lit["time_s"], lit["surface_deg"], lw=1.2, ls="--", label="surface (literal parameters)")
+    for label, t_thesis in marks:
+        ax.axvline(t_thesis, color="k", ls=":", lw=1)
+        ax.text(t_thesis, 0.05 * command, f" thesis {label} = {t_thesis:.3f} s", rotation=90, va="bottom", fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("surface angle (deg, + = trailing edge down)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def validation_plots(traces, records, outdir: str) -> list[str]:
+    plt = _plt()
+    os.makedirs(outdir, exist_ok=True)
+    files = []
+    files.append(_step_figure(plt, traces, "step_p15", "Fig 4-2: step 0 -> +15 deg", 15.0,
+                              [("Td", 0.221)],
+                              os.path.join(outdir, "fig_4_2_step_p15.png")))
+    files.append(_step_figure(plt, traces, "step_m25", "Fig 4-3: step 0 -> -25 deg", -25.0, [("Td", 0.348)],
+                              os.path.join(outdir, "fig_4_3_step_m25.png")))
+    files.append(_step_figure(plt, traces, "step_opp", "Fig 4-5: +15 deg, opposing HM = 50 % (thesis sse 0.72 deg)",
+                              15.0, [("Td", 0.248)], os.path.join(outdir, "fig_4_5_step_opposing.png")))
+    files.append(_step_figure(plt, traces, "step_aid", "Fig 4-8: +15 deg, aiding HM = 50 % (thesis Mp 2.4 %)",
+                              15.0, [], os.path.join(outdir, "fig_4_8_step_aiding.png")))
+    files.append(_step_figure(plt, traces, "step_ff", "Fig 4-9: +15 deg with the ff_gen tolerances "
+                              "(thesis Ts 0.403, Tp 0.464 s)", 15.0, [("Ts", 0.403), ("Tp", 0.464)],
+                              os.path.join(outdir, "fig_4_9_step_ff.png")))
+    # Fig 4-10: structure loads of the force-fight step
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    r = traces["step_ff_calibrated"]
+    ax.plot(r["time_s"], r["load_lbf_1"], label="Fr1")
+    ax.plot(r["time_s"], r["load_lbf_2"], label="Fr2")
+    ax.plot(r["time_s"], r["force_fight_lbf"], label="FF = Fr1 - Fr2", lw=1.8)
+    ax.axhline(2728, color="k", ls=":", lw=1)
+    ax.axhline(-2728, color="k", ls=":", lw=1)
+    ax.text(0.02, 2728, " thesis |FF| = 2728 lbf", va="bottom", fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("load (lbf)")
+    ax.set_title("Fig 4-10: structure loads, step with force-fight (calibrated)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(outdir, "fig_4_10_ff_loads.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+    # Fig 4-11: closed-loop frequency response
+    fr = traces["fr"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, ls in (("calibrated", "-"), ("literal", "--")):
+        a1.semilogx(fr[name]["freq_hz"], fr[name]["gain_db"], ls=ls, label=name)
+        a2.semilogx(fr[name]["freq_hz"], fr[name]["phase_deg"], ls=ls, label=name)
+    a1.axhline(-3, color="0.5", lw=0.8)
+    a1.axvline(7.3, color="k", ls=":", lw=1)
+    a1.text(7.3, -30, " thesis -3 dB at 7.3 Hz", fontsize=8)
+    a1.axhline(-14.34, color="k", ls=":", lw=1)
+    a1.text(0.12, -14.34, "thesis GM 14.34 dB", va="bottom", fontsize=8)
+    a2.axhline(-180, color="0.5", lw=0.8)
+    a2.axhline(-180 + 103.9, color="k", ls=":", lw=1)
+    a2.text(0.12, -180 + 103.9, "thesis PM 103.9 deg", va="bottom", fontsize=8)
+    a1.set_ylabel("gain (dB)")
+    a2.set_ylabel("phase (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    a1.set_ylim(-60, 6)
+    a2.set_ylim(-540, 10)
+    a1.legend(fontsize=8)
+    a1.set_title("Fig 4-11: surface / command, 0.5 deg sine, no backlash, no load")
+    for a in (a1, a2):
+        a.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    path = os.path.join(outdir, "fig_4_11_frequency_response.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+    # Fig 4-14 and 4-15: block rigs
+    for key, fname, title, ylabel, mark, rid in (
+            ("ehsv", "fig_4_14_ehsv.png", "Fig 4-14: EHSV spool position / current (+-1 mA)", "|xv / i| (in/mA)",
+             79.8, "EHSV_RES"),
+            ("surface", "fig_4_15_surface.png", "Fig 4-15: surface / ram (+-0.1 in on both rams, Bstr/10)",
+             "|theta / xp| (rad/in)", 56.27, "SURF_RES")):
+        f, mag, _ph = traces[key]
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        ax.semilogy(f, mag)
+        ax.axvline(mark, color="k", ls=":", lw=1)
+        ax.text(mark, mag.min(), f" thesis {mark} Hz", fontsize=8)
+        peak = _thesis(records, rid)["value"]
+        ax.axvline(peak, color="C3", ls="--", lw=1)
+        ax.text(peak, mag.max(), f" model peak {peak:.1f} Hz", fontsize=8, va="top", ha="right", color="C3")
+        if key == "ehsv":
+            ax.axvspan(70, 80, color="0.85", zorder=0, label="thesis resonance 70-80 Hz")
+            ax.legend(fontsize=8)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.grid(alpha=0.3, which="both")
+        fig.tight_layout()
+        path = os.path.join(outdir, fname)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    return files

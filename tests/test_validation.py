@@ -1,0 +1,76 @@
+"""One test per validation row (shared/reference/VALIDATION.md): the calibrated model in its band.
+
+Rows the model cannot reach stay failing, with their reason in docs/validation.md and in
+``evaluate.validate.KNOWN_MISSES``: their tests are strict xfails, so a row that starts to pass
+(or a new row that fails) turns the suite red. No band is widened here.
+"""
+import json
+import math
+import os
+import re
+
+import pytest
+
+from evaluate import validate as V
+from hydro_env import PlantParameters, calibrated
+
+ROW_IDS = [r[0] for r in V.ROWS]
+HERE = os.path.dirname(os.path.abspath(__file__))
+VALIDATION_MD = os.path.join(HERE, "..", "..", "shared", "reference", "VALIDATION.md")
+
+
+@pytest.fixture(scope="module")
+def records():
+    recs, elapsed = V.compute_rows(jobs=2)
+    return {r["id"]: r for r in recs}
+
+
+@pytest.mark.parametrize("rid", ROW_IDS)
+def test_row_in_band(records, rid):
+    r = records[rid]
+    lo, hi = r["band"]
+    inside = math.isfinite(r["value"]) and lo <= r["value"] <= hi
+    if rid in V.KNOWN_MISSES:
+        if inside:
+            pytest.fail(f"{rid} = {r['value']:.4g} is now inside {r['band']}: remove it from KNOWN_MISSES")
+        pytest.xfail(f"{rid} = {r['value']:.4g} outside {r['band']}: {V.KNOWN_MISSES[rid]}")
+    assert inside, f"{rid} = {r['value']:.4g} {r['unit']} outside its band {r['band']}"
+
+
+def test_record_format(records, tmp_path):
+    path = tmp_path / "v.json"
+    with open(path, "w") as fh:
+        json.dump(list(records.values()), fh)
+    loaded = json.load(open(path))
+    assert [r["id"] for r in loaded] == ROW_IDS
+    for r in loaded:
+        assert set(r) >= {"id", "value", "unit", "thesis", "band", "pass", "literal_value"}
+        assert r["pass"] == (r["band"][0] <= r["value"] <= r["band"][1])
+
+
+def test_rows_are_the_contract():
+    """ids, units, published values and bands exactly as in VALIDATION.md."""
+    if not os.path.exists(VALIDATION_MD):
+        pytest.skip("shared/reference/VALIDATION.md not beside the checkout")
+    table = {}
+    for line in open(VALIDATION_MD, encoding="utf-8"):
+        m = re.match(r"\|\s*([A-Z0-9_]+)\s*\|\s*([^|]*)\|\s*([^|]*)\|\s*([^|]*)\|\s*([^|]*)\|", line)
+        if m and m.group(1) != "id":
+            lo, hi = (float(x) for x in m.group(5).split(".."))
+            table[m.group(1)] = (m.group(4).strip(), (lo, hi))
+    for rid, _unit, thesis, band in V.ROWS:
+        assert rid in table, rid
+        assert table[rid][0] == thesis, rid
+        assert table[rid][1] == band, rid
+
+
+def test_step_rows_converge_when_the_step_is_halved():
+    """Numerics: halving the sub-step moves no step row by more than 1 % (docs/validation.md)."""
+    base = calibrated()
+    coarse = PlantParameters(base)
+    fine = PlantParameters(base, substep_s=coarse.values["substep_s"] / 2)
+    for cmd, hm in ((15.0, 0.0), (-25.0, 0.0), (15.0, -V.HALF_MAX_HINGE_MOMENT_INLBF)):
+        a, _ = V.run_step(coarse, cmd, hm)
+        b, _ = V.run_step(fine, cmd, hm)
+        for key in ("td_s", "tr_s", "sse_deg", "rate_deg_s"):
+            assert b[key] == pytest.approx(a[key], rel=0.01), (cmd, hm, key)
