@@ -46,12 +46,13 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3)
     dx, aux, work = K.new_work()
     empty = np.zeros((0, K.N_SIG))
     x, d = params.initial_state()
-    K.advance_frames(x, d, params.lane, params.glob, params.kin, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
+    K.advance_frames(x, d, params.lane, params.glob, params.kin, *K.NO_FATIGUE, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
     best = np.inf
     for _ in range(repeats):
         x, d = params.initial_state()
         t0 = time.perf_counter()
-        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, cmd, hm, dx, aux, work, empty, 0, 0)
+        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, *K.NO_FATIGUE, cmd, hm, dx, aux, work,
+                                         empty, 0, 0)
         best = min(best, time.perf_counter() - t0)
         if status >= 0:
             raise RuntimeError("plant diverged during the benchmark")

@@ -546,3 +546,25 @@ def projected_budget_used(damage_rate_per_s: float, budget: float = BUDGET_PER_F
     _check_budget(budget)
     _check_positive("flight_time_s", flight_time_s)
     return damage_rate_per_s * flight_time_s / budget
+
+
+# ---- the thesis's two rupture points per lane, for the plant kernel -------------------------------
+def thesis_rupture_points():
+    """(curve, point) for the rod and the lug as the thesis treats them (4.3.1): the lug at R = 0
+    ("subjected to tension loads only, thus the stress ratio to be considered is equal to zero")."""
+    import dataclasses
+    lug = dataclasses.replace(point_surface_lug(), r_ratio_fixed=0.0)
+    return ((sn_15_5ph_h1025_unnotched(), point_piston_rod()), (sn_7050_t74_die_forging_kt3(), lug))
+
+
+def kernel_damage_models(rupture_points=None, scatter_factor: float = SCATTER_FACTOR) -> np.ndarray:
+    """(4, MODEL_SIZE) damage models in the kernel's row order: lane 1 rod, lane 1 lug, lane 2 rod,
+    lane 2 lug (hydro_env.plant.layout FAT_*)."""
+    pts = thesis_rupture_points() if rupture_points is None else rupture_points
+    rows = [damage_model(curve, point, scatter_factor) for _lane in range(2) for curve, point in pts]
+    return np.ascontiguousarray(np.stack(rows))
+
+
+def kernel_rainflow_states(stack_size: int = 128) -> np.ndarray:
+    """(4, k) fresh rainflow states, one per rupture point and lane."""
+    return np.ascontiguousarray(np.stack([rainflow_state_new(stack_size) for _ in range(4)]))

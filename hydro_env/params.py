@@ -130,6 +130,12 @@ def thesis_nominal() -> dict[str, Any]:
         "surface_stiffness_inlbf_per_rad": 1.5e6,  # Kstr
         "surface_damping_inlbf_s_per_rad": 3e3,  # Bstr
         "surface_inertia_inlbf_s2_per_rad": 8.0,  # I
+        # not in the thesis model (docs/failures.md)
+        "mode_select_switch_time_s": 0.03,  # choice: solenoid mode-select valve, tens of ms
+        "damping_orifice_area_in2": 0.004,  # choice: damped-mode orifice (docs/failures.md)
+        "flapper_stop_in": 0.002,  # choice: flapper-nozzle gap, travel of xf = r*theta
+        "spool_stop_in": 0.25,  # choice: spool travel = slot length (Xlenght)
+        "fatigue_sample_period_s": 1e-4,  # choice: loads sampled at 10 kHz for the rainflow counters
     }
 
 
@@ -266,6 +272,8 @@ class PlantParameters:
             "chamber1_neutral_volume_in3", "chamber2_neutral_volume_in3", "friction_velocity_band_in_s",
             "end_stop_stiffness_lbf_per_in", "piston_mass_lbf_s2_per_in", "lug_stiffness_inlbf_per_rad",
             "surface_stiffness_inlbf_per_rad", "surface_inertia_inlbf_s2_per_rad",
+            "mode_select_switch_time_s", "damping_orifice_area_in2", "flapper_stop_in", "spool_stop_in",
+            "fatigue_sample_period_s",
         ]
         for key in positive:
             self._num(key, lo=0.0, lo_open=True)
@@ -429,6 +437,16 @@ class PlantParameters:
         g[L.GP_ANTICAV_INV_RAMP] = inverse_ramp_width(v["anticavitation_cracking_pressure_psi"], ratio)
         g[L.GP_BETA_OVER_V_INLET] = v["bulk_modulus_psi"] / v["inlet_line_volume_in3"]
         g[L.GP_BETA_OVER_V_RETURN] = v["bulk_modulus_psi"] / v["return_line_volume_in3"]
+        # divergence detection: no pressure of this plant can physically leave this range
+        g[L.GP_VALID_P_MIN] = v["cavitation_floor_psi"] - 500.0
+        g[L.GP_VALID_P_MAX] = 10.0 * max(max(v["supply_pressure_psi"]), v["initial_inlet_line_pressure_psi"],
+                                         v["initial_chamber_pressure_psi"])
+        g[L.GP_MSV_SWITCH_TIME] = v["mode_select_switch_time_s"]
+        g[L.GP_DAMPING_ORIFICE] = v["damping_orifice_area_in2"]
+        g[L.GP_FLAPPER_STOP] = v["flapper_stop_in"] / v["flapper_arm_in"]
+        g[L.GP_SPOOL_STOP] = v["spool_stop_in"]
+        # rounded to whole sub-steps, at least one
+        g[L.GP_FATIGUE_DECIMATION] = float(max(1, round(v["fatigue_sample_period_s"] / v["substep_s"])))
         return lane, g
 
     # ------------------------------------------------------------------ helpers
@@ -440,6 +458,8 @@ class PlantParameters:
         v = self.values
         x = np.zeros(L.N_STATE)
         d = np.zeros(L.N_DISC)
+        for i in range(2):
+            d[L.D_LANE0 + i * L.N_LANE_DISC + L.DL_PASSIVATED_AT] = -1.0
         for i in range(2):
             o = i * L.N_LANE_STATE
             x[o + L.S_SUPPLY_P] = v["supply_pressure_psi"][i]

@@ -7,11 +7,15 @@
 """
 from __future__ import annotations
 
-from typing import Callable, Mapping
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import fatigue as F
 from .params import PlantParameters
+from .plant import failures as FL
 from .plant import kernel as K
 from .plant import layout as L
 
@@ -34,6 +38,8 @@ SIGNALS = {
     "return_line_pressure_psi_1": K.SIG_RETURN_P, "return_line_pressure_psi_2": K.SIG_RETURN_P + 1,
     "supply_pressure_psi_1": K.SIG_SUPPLY_P, "supply_pressure_psi_2": K.SIG_SUPPLY_P + 1,
     "spar_deg": K.SIG_SPAR_DEG,
+    "coil_current_ma_1": K.SIG_COIL_CURRENT, "coil_current_ma_2": K.SIG_COIL_CURRENT + 1,
+    "mode_select_1": K.SIG_MODE, "mode_select_2": K.SIG_MODE + 1,
 }
 assert len(SIGNALS) == K.N_SIG
 
@@ -42,13 +48,69 @@ class PlantDivergedError(FloatingPointError):
     """The integration produced a non-finite state."""
 
 
+@dataclass(frozen=True)
+class OMF:
+    """One oscillatory malfunction (hydro_env.plant.failures): ``kind`` in
+    electrical_solid | electrical_liquid | lvdt_solid | lvdt_liquid | spring_rupture; ``lane`` 1 or 2;
+    ``amplitude`` in mA (electrical) or in (LVDT), unused for a spring rupture."""
+
+    kind: str
+    lane: int = 1
+    onset_s: float = 0.0
+    frequency_hz: float = 1.0
+    amplitude: float = 100.0
+    waveform: str = "square"
+    phase_rad: float = 0.0
+
+    def __post_init__(self):
+        kinds = sorted(k for k in FL.FAILURE_TYPES if k != "none")
+        if self.kind not in kinds:
+            raise ValueError(f"OMF kind {self.kind!r} unknown; allowed: {kinds}")
+        if self.lane not in (1, 2):
+            raise ValueError(f"OMF lane must be 1 or 2, got {self.lane!r}")
+        if self.waveform not in FL.WAVEFORMS:
+            raise ValueError(f"OMF waveform {self.waveform!r} unknown; allowed: {sorted(FL.WAVEFORMS)}")
+        for name, lo in (("onset_s", 0.0), ("frequency_hz", None), ("amplitude", 0.0), ("phase_rad", None)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"OMF {name} must be a finite number, got {v!r}")
+            if lo is not None and v < lo:
+                raise ValueError(f"OMF {name} = {v} must be >= {lo}")
+        if not self.frequency_hz > 0:
+            raise ValueError(f"OMF frequency_hz must be > 0, got {self.frequency_hz!r}")
+
+    def write(self, d: np.ndarray) -> None:
+        j = L.D_LANE0 + (self.lane - 1) * L.N_LANE_DISC
+        d[j + L.DL_FAIL_TYPE] = FL.FAILURE_TYPES[self.kind]
+        d[j + L.DL_FAIL_ONSET] = self.onset_s
+        d[j + L.DL_FAIL_FREQ] = self.frequency_hz
+        d[j + L.DL_FAIL_AMP] = self.amplitude
+        d[j + L.DL_FAIL_WAVE] = FL.WAVEFORMS[self.waveform]
+        d[j + L.DL_FAIL_PHASE] = self.phase_rad
+
+
 class SimulationResult(Mapping):
     """Named signal histories (numpy arrays), one sample every ``decimation`` sub-steps."""
 
-    def __init__(self, table: np.ndarray, final_state: np.ndarray, final_memory: np.ndarray):
+    def __init__(self, table: np.ndarray, final_state: np.ndarray, final_memory: np.ndarray,
+                 fatigue_state: np.ndarray | None = None, fatigue_models: np.ndarray | None = None):
         self.table = table
         self.final_state = final_state
         self.final_memory = final_memory
+        self.fatigue_state = fatigue_state
+        self.fatigue_models = fatigue_models
+
+    def damage(self, close_residue: bool = False) -> dict[str, float]:
+        """Miner damage (scatter factor included) so far at each rupture point: keys rod_1, lug_1,
+        rod_2, lug_2. ``close_residue`` also counts the open half cycles (end of flight), on a copy."""
+        if self.fatigue_state is None:
+            raise ValueError("this run did not track fatigue (simulate(..., fatigue=True))")
+        st = self.fatigue_state.copy()
+        if close_residue:
+            for r in range(L.N_FATIGUE):
+                F.rainflow_close_residue(st[r], self.fatigue_models[r])
+        names = ("rod_1", "lug_1", "rod_2", "lug_2")
+        return {n: float(st[r, F.S_DAMAGE]) for r, n in enumerate(names)}
 
     def __getitem__(self, name):
         if name not in SIGNALS:
@@ -80,7 +142,8 @@ def _per_frame(value, n_frames: int, frame_period_s: float, name: str) -> np.nda
 
 def simulate(params: PlantParameters | None = None, command_deg: float | np.ndarray | Callable = 0.0,
              hinge_moment_inlbf: float | np.ndarray | Callable = 0.0, duration_s: float = 1.5,
-             decimation: int = 2, state=None) -> SimulationResult:
+             decimation: int = 2, state=None, failures: Sequence[OMF] = (),
+             passivations: Mapping[int, float] | None = None, fatigue: bool = False) -> SimulationResult:
     """Closed-loop simulation of both lanes and the surface.
 
     Parameters
@@ -93,6 +156,9 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
     duration_s : simulated time, rounded to whole computer frames.
     decimation : record one sample every ``decimation`` sub-steps (>= 1).
     state : optional (x, d) pair to start from (e.g. ``result.final_state, result.final_memory``).
+    failures : OMF objects (at most one per lane), written into the plant's memory.
+    passivations : {lane: time_s}, the latched mode-select command to damped for that lane.
+    fatigue : track the online rainflow / Miner damage at the four rupture points (``result.damage()``).
     """
     p = PlantParameters() if params is None else params
     if not (isinstance(decimation, (int, np.integer)) and decimation >= 1):
@@ -115,13 +181,34 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
             raise ValueError(f"state: {L.STATE_NAMES[bad[0]]!r} is not finite ({x[bad[0]]})")
         if not np.all(np.isfinite(d)):
             raise ValueError("state: the discrete memory d contains non-finite values")
+    lanes = [f.lane for f in failures]
+    if len(set(lanes)) != len(lanes):
+        raise ValueError("failures: at most one OMF per lane")
+    for f in failures:
+        if not isinstance(f, OMF):
+            raise ValueError(f"failures must be OMF objects, got {f!r}")
+        f.write(d)
+    for lane, t_pass in (passivations or {}).items():
+        if lane not in (1, 2):
+            raise ValueError(f"passivations: lane must be 1 or 2, got {lane!r}")
+        if not (math.isfinite(t_pass) and t_pass >= 0):
+            raise ValueError(f"passivations: time for lane {lane} must be finite and >= 0, got {t_pass!r}")
+        j = L.D_LANE0 + (lane - 1) * L.N_LANE_DISC + L.DL_PASSIVATED_AT
+        if d[j] < 0:  # latched: an earlier passivation stands
+            d[j] = float(t_pass)
     nsub = int(p.glob[L.GP_SUBSTEPS])
     n_rows = (n_frames * nsub + decimation - 1) // decimation
     out = np.zeros((n_rows, K.N_SIG))
     dx, aux, work = K.new_work()
-    status, rows = K.advance_frames(x, d, p.lane, p.glob, p.kin, cmd, hm, dx, aux, work, out, decimation, 0)
+    if fatigue:
+        fat, fat_model = F.kernel_rainflow_states(), F.kernel_damage_models()
+    else:
+        fat, fat_model = K.NO_FATIGUE
+    status, rows = K.advance_frames(x, d, p.lane, p.glob, p.kin, fat, fat_model, cmd, hm, dx, aux, work, out,
+                                    decimation, 0)
     if status >= 0:
         frame = int(d[L.D_FRAME])
-        raise PlantDivergedError(f"plant diverged: state {L.STATE_NAMES[status]!r} became non-finite at "
-                                 f"t = {frame * ts:.4f} s (frame {frame})")
-    return SimulationResult(out[:rows], x, d)
+        raise PlantDivergedError(f"plant diverged: state {L.STATE_NAMES[status]!r} = {x[status]:.6g} became "
+                                 f"non-finite or left its physical range at t = {frame * ts:.4f} s (frame {frame}); "
+                                 "a smaller substep_s or a physical parameter set is needed")
+    return SimulationResult(out[:rows], x, d, fat if fatigue else None, fat_model if fatigue else None)

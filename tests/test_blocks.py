@@ -66,7 +66,7 @@ def test_spool_lands_and_mass_balance_of_the_valve():
     assert slot_area_in2(4e-4, 5e-4, 0.25, 0.15) == 0.0
     assert slot_area_in2(1e-3, 5e-4, 0.25, 0.15) == pytest.approx(0.15 * 5e-4)
     assert slot_area_in2(1.0, 5e-4, 0.25, 0.15) == pytest.approx(0.15 * 0.25)
-    args = (5e-4, 0.25, 0.15, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4, 0.67, K_RHO, 1.0)
+    args = (5e-4, 0.25, 0.15, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4, 0.67, K_RHO, 1.0, 1.0)
     q1, q2, qs, qt = spool_flows(0.01, 3000.0, 100.0, 1500.0, 1200.0, *args)
     assert q1 > 0 and q2 > 0  # xv > 0: Ps -> P1, P2 -> Pt
     # what enters the valve leaves it: Qs = Q1 + Qt - Q2 (Qt includes Q2 and path 5)
@@ -208,7 +208,7 @@ def test_servo_amp_and_lvdt_in_the_loop():
     assert d[L.D_LANE0 + L.DL_LVDT_SAMPLE] == pytest.approx(1.01 * 0.1 + 0.001)
     d[L.D_LANE0 + L.DL_DAC_CURRENT] = 2.0
     d[L.D_LANE0 + L.N_LANE_DISC + L.DL_DAC_CURRENT] = -2.0
-    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, dx, aux)
+    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, 0.0, dx, aux)
     wc = 2 * math.pi * 100.0
     assert dx[L.S_CURRENT] == pytest.approx(1.025 * 2.0 * wc)
     assert dx[L.N_LANE_STATE + L.S_CURRENT] == pytest.approx(-0.975 * 2.0 * wc)

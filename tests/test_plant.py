@@ -33,7 +33,7 @@ def test_chamber_and_line_mass_balance(seed):
         x[o + L.S_RETURN_P] = rng.uniform(0, 150)  # anti-cavitation valves may open
         x[o + L.S_P1] = rng.uniform(0, 3000)
         x[o + L.S_P2] = rng.uniform(0, 3000)
-    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, dx, aux)
+    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, 0.0, dx, aux)
     for lane in range(2):
         o = lane * L.N_LANE_STATE
         v1, v2 = _volumes(p, x, lane)
@@ -68,10 +68,11 @@ def test_divergence_is_detected_with_state_name_and_time():
     x[L.S_P1] = np.nan
     with pytest.raises(ValueError, match=r"chamber1_pressure_psi\[lane1\]' is not finite"):
         simulate(p, 0.0, 0.0, 0.01, state=(x, d))
-    # a numerically unstable step (dt far above the stability limit) is caught and named
-    p_bad = PlantParameters(calibrated(), substep_s=1e-3)
-    with pytest.raises(PlantDivergedError, match=r"state '\w+\[lane\d\]' became non-finite at t = 0\.\d{4} s"):
-        simulate(p_bad, 15.0, 0.0, 0.5)
+    # a numerically unstable integration (stiff chambers far beyond the step's stability limit, or a
+    # step far too large) is caught and named, with the time
+    for bad in ({"bulk_modulus_psi": 1e8}, {"bulk_modulus_psi": 1e7, "inlet_line_volume_in3": 0.1}):
+        with pytest.raises(PlantDivergedError, match=r"state '\w+\[lane\d\]' = .* at t = 0\.\d{4} s"):
+            simulate(PlantParameters(calibrated(), **bad), 15.0, 0.0, 0.5)
 
 
 def test_signals_are_named_and_consistent():

@@ -64,17 +64,20 @@ def slot_area_in2(opening_in, overlap_in, slot_length_in, slot_width_in):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def spool_flows(xv, ps, pt, p1, p2, overlap, slot_length, slot_width, al1, al2, al3, al4, al5,
-                cd, k_rho, p_tr):
+                cd, k_rho, p_tr, port_open):
     """Land flows QL1..QL5, in3/s, for spool position xv (eq 3.16-3.19 paths).
 
+    ``port_open`` (1 active, 0 damped) scales the four control-port paths QL1..QL4 as the
+    mode-select valve closes them (failures.py); path 5 (Ps -> Pt) stays open.
     Returns (Q1 into chamber 1, Q2 out of chamber 2, Qs from the inlet line, Qt into the return line).
     """
     a_pos = slot_area_in2(xv, overlap, slot_length, slot_width)
     a_neg = slot_area_in2(-xv, overlap, slot_length, slot_width)
-    ql1 = orifice_flow_in3_s(cd, a_pos + al1, ps - p1, k_rho, p_tr)  # Ps -> P1
-    ql2 = orifice_flow_in3_s(cd, a_pos + al2, p2 - pt, k_rho, p_tr)  # P2 -> Pt
-    ql3 = orifice_flow_in3_s(cd, a_neg + al3, p1 - pt, k_rho, p_tr)  # P1 -> Pt
-    ql4 = orifice_flow_in3_s(cd, a_neg + al4, ps - p2, k_rho, p_tr)  # Ps -> P2
+    cdp = cd * port_open
+    ql1 = orifice_flow_in3_s(cdp, a_pos + al1, ps - p1, k_rho, p_tr)  # Ps -> P1
+    ql2 = orifice_flow_in3_s(cdp, a_pos + al2, p2 - pt, k_rho, p_tr)  # P2 -> Pt
+    ql3 = orifice_flow_in3_s(cdp, a_neg + al3, p1 - pt, k_rho, p_tr)  # P1 -> Pt
+    ql4 = orifice_flow_in3_s(cdp, a_neg + al4, ps - p2, k_rho, p_tr)  # Ps -> P2
     ql5 = orifice_flow_in3_s(cd, al5, ps - pt, k_rho, p_tr)  # Ps -> Pt
     q1 = ql1 - ql3  # eq 3.16
     q2 = ql2 - ql4  # eq 3.17

@@ -14,14 +14,17 @@ from .cylinder import (chamber_pressure_rate_psi_s, chamber_volumes_in3, end_sto
                        friction_force_lbf, piston_acceleration)
 from .ehsv import armature_acceleration, pilot_stage_jerk, spool_flows
 from .electronics import clamp, first_order_rate, pid_step, ram_command_in, rate_limit
+from .failures import (SPRING_RUPTURE, lvdt_sample_with_failure, mode_select_position,
+                       servo_current_with_failure)
+from ..fatigue import rainflow_push
 from .orifice import orifice_flow_in3_s
 from .supply import supply_pressure_rate_psi_s
 from .surface import backlash_output, kinematics_lookup, surface_acceleration, surface_torques
 from .valves import check_valve_flow_in3_s, line_pressure_rate_psi_s
 
 
-def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
-    """dx/dt of the whole two-lane plant; also fills ``aux`` (loads, flows, angles)."""
+def _derivatives(x, d, lp, gp, kin, t, hinge_moment, dx, aux):
+    """dx/dt of the whole two-lane plant at time t; also fills ``aux`` (loads, flows, angles)."""
     k_rho = gp[L.GP_SQRT_2_RHO]
     p_tr = gp[L.GP_P_TRANSITION]
     cd = gp[L.GP_CD]
@@ -47,7 +50,23 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
 
     for lane in range(2):
         o = lane * L.N_LANE_STATE
+        j = L.D_LANE0 + lane * L.N_LANE_DISC
         load = t1 * inv_arm1 if lane == 0 else t2 * inv_arm2  # Fr = T / arm
+        # ---- failures (4.3) and mode-select valve (2.3), failures.py
+        current = x[o + L.S_CURRENT]
+        kf = lp[lane, L.LP_FEEDBACK_SPRING]
+        ftype = d[j + L.DL_FAIL_TYPE]
+        if ftype != 0.0:
+            current = servo_current_with_failure(current, t, ftype, d[j + L.DL_FAIL_ONSET], d[j + L.DL_FAIL_FREQ],
+                                                 d[j + L.DL_FAIL_AMP], d[j + L.DL_FAIL_WAVE],
+                                                 d[j + L.DL_FAIL_PHASE], gp[L.GP_CURRENT_LIMIT])
+            if ftype == SPRING_RUPTURE and t >= d[j + L.DL_FAIL_ONSET]:
+                kf = 0.0
+        t_pass = d[j + L.DL_PASSIVATED_AT]
+        msv = 0.0
+        if t_pass >= 0.0 and t >= t_pass:
+            current = 0.0  # the servo coil is de-energised on the passivation command
+            msv = mode_select_position(t, t_pass, gp[L.GP_MSV_SWITCH_TIME])
         aux[L.A_LOAD + lane] = load
         ps_sup = x[o + L.S_SUPPLY_P]
         ps = x[o + L.S_INLET_P]
@@ -66,7 +85,7 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
         q1, q2, qs_ehsv, qt_ehsv = spool_flows(
             x[o + L.S_SPOOL_X], ps, pt, p1, p2, gp[L.GP_OVERLAP], gp[L.GP_SLOT_LENGTH], gp[L.GP_SLOT_WIDTH],
             gp[L.GP_ALEAK1], gp[L.GP_ALEAK1 + 1], gp[L.GP_ALEAK1 + 2], gp[L.GP_ALEAK1 + 3], gp[L.GP_ALEAK5],
-            cd, k_rho, p_tr)
+            cd, k_rho, p_tr, 1.0 - msv)
         dpi = line_pressure_rate_psi_s(gp[L.GP_BETA_OVER_V_INLET], qs_cv - qs_ehsv)
         if ps <= floor and dpi < 0.0:
             dpi = 0.0
@@ -74,6 +93,8 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
 
         # ---- chambers (eq 3.20-3.25) with leakage and anti-cavitation valves
         q_int = orifice_flow_in3_s(cd, gp[L.GP_AINT], p1 - p2, k_rho, p_tr)
+        if msv > 0.0:  # damped mode: the damping orifice joins the chambers
+            q_int += orifice_flow_in3_s(cd, msv * gp[L.GP_DAMPING_ORIFICE], p1 - p2, k_rho, p_tr)
         q_ext1 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p1, k_rho, p_tr)
         q_ext2 = orifice_flow_in3_s(cd, gp[L.GP_AEXT], p2, k_rho, p_tr)
         q_ac1 = check_valve_flow_in3_s(cv_area, pt, p1, gp[L.GP_ANTICAV_CRACK], cv_cd, gp[L.GP_ANTICAV_INV_RAMP], k_rho)
@@ -104,19 +125,18 @@ def _derivatives(x, d, lp, gp, kin, hinge_moment, dx, aux):
                                              lp[lane, L.LP_PISTON_DAMPING], fric, load, stop)
 
         # ---- EHSV first stage (eq 3.13-3.15)
-        current = x[o + L.S_CURRENT]
+        aux[L.A_COIL_CURRENT + lane] = current
         dx[o + L.S_ARM_ANGLE] = x[o + L.S_ARM_RATE]
         dx[o + L.S_ARM_RATE] = armature_acceleration(current, x[o + L.S_ARM_ANGLE], x[o + L.S_SPOOL_X], gp[L.GP_KT],
-                                                     gp[L.GP_INV_JA], gp[L.GP_FLAPPER_R], gp[L.GP_SPOOL_B],
-                                                     lp[lane, L.LP_FEEDBACK_SPRING])
+                                                     gp[L.GP_INV_JA], gp[L.GP_FLAPPER_R], gp[L.GP_SPOOL_B], kf)
         dx[o + L.S_SPOOL_X] = x[o + L.S_SPOOL_V]
         dx[o + L.S_SPOOL_V] = x[o + L.S_SPOOL_A]
         dx[o + L.S_SPOOL_A] = pilot_stage_jerk(x[o + L.S_ARM_ANGLE], x[o + L.S_SPOOL_V], x[o + L.S_SPOOL_A],
                                                gp[L.GP_FLAPPER_R], gp[L.GP_KQP_AV], gp[L.GP_WHP], gp[L.GP_ZHP])
 
         # ---- servo-amplifier (3.2.1.4) and LVDT (3.2.1.1) filters
-        dac = d[L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_DAC_CURRENT]
-        dx[o + L.S_CURRENT] = first_order_rate(lp[lane, L.LP_SERVO_AMP_GAIN] * dac, current, gp[L.GP_SA_WC])
+        dac = d[j + L.DL_DAC_CURRENT]
+        dx[o + L.S_CURRENT] = first_order_rate(lp[lane, L.LP_SERVO_AMP_GAIN] * dac, x[o + L.S_CURRENT], gp[L.GP_SA_WC])
         dx[o + L.S_LVDT] = first_order_rate(xp, x[o + L.S_LVDT], gp[L.GP_LVDT_WC])
 
 
@@ -124,28 +144,49 @@ derivatives = njit(cache=True, error_model="numpy")(_derivatives)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _commit_backlash(x, d, lp, gp, kin):
-    """Commit the backlash (play operator) outputs at the new ram positions (3.2.3)."""
+def _after_step(x, d, lp, gp, kin):
+    """Travel stops of the EHSV (flapper against a nozzle, spool against its end caps; they only
+    matter once the feedback spring is broken) and the commit of the backlash play operators."""
+    th_stop = gp[L.GP_FLAPPER_STOP]
+    xv_stop = gp[L.GP_SPOOL_STOP]
     for lane in range(2):
-        th, _inv_arm, _k = kinematics_lookup(kin, lane, x[lane * L.N_LANE_STATE + L.S_XP], gp[L.GP_KIN_X0],
-                                     gp[L.GP_KIN_INV_H])
+        o = lane * L.N_LANE_STATE
+        if x[o + L.S_ARM_ANGLE] > th_stop:
+            x[o + L.S_ARM_ANGLE] = th_stop
+            if x[o + L.S_ARM_RATE] > 0.0:
+                x[o + L.S_ARM_RATE] = 0.0
+        elif x[o + L.S_ARM_ANGLE] < -th_stop:
+            x[o + L.S_ARM_ANGLE] = -th_stop
+            if x[o + L.S_ARM_RATE] < 0.0:
+                x[o + L.S_ARM_RATE] = 0.0
+        if x[o + L.S_SPOOL_X] > xv_stop:
+            x[o + L.S_SPOOL_X] = xv_stop
+            if x[o + L.S_SPOOL_V] > 0.0:
+                x[o + L.S_SPOOL_V] = 0.0
+                x[o + L.S_SPOOL_A] = 0.0
+        elif x[o + L.S_SPOOL_X] < -xv_stop:
+            x[o + L.S_SPOOL_X] = -xv_stop
+            if x[o + L.S_SPOOL_V] < 0.0:
+                x[o + L.S_SPOOL_V] = 0.0
+                x[o + L.S_SPOOL_A] = 0.0
+        th, _inv_arm, _k = kinematics_lookup(kin, lane, x[o + L.S_XP], gp[L.GP_KIN_X0], gp[L.GP_KIN_INV_H])
         j = L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_BACKLASH_OUT
         d[j] = backlash_output(th, d[j], lp[lane, L.LP_BACKLASH_HALF])
 
 
 @njit(cache=True, error_model="numpy")
-def substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, order):
+def substep_runge_kutta(x, d, lp, gp, kin, t, hinge_moment, aux, work, order):
     """Heun (order 2) or classic RK4 (order 4): the references for the convergence checks."""
     dt = gp[L.GP_DT]
     n = x.shape[0]
     k1 = work[0]
     k2 = work[1]
     xs = work[2]
-    derivatives(x, d, lp, gp, kin, hinge_moment, k1, aux)
+    derivatives(x, d, lp, gp, kin, t, hinge_moment, k1, aux)
     if order == 2:
         for i in range(n):
             xs[i] = x[i] + dt * k1[i]
-        derivatives(xs, d, lp, gp, kin, hinge_moment, k2, work[5])
+        derivatives(xs, d, lp, gp, kin, t + dt, hinge_moment, k2, work[5])
         for i in range(n):
             x[i] += 0.5 * dt * (k1[i] + k2[i])
     else:
@@ -153,22 +194,25 @@ def substep_runge_kutta(x, d, lp, gp, kin, hinge_moment, aux, work, order):
         k4 = work[4]
         for i in range(n):
             xs[i] = x[i] + 0.5 * dt * k1[i]
-        derivatives(xs, d, lp, gp, kin, hinge_moment, k2, work[5])
+        derivatives(xs, d, lp, gp, kin, t + 0.5 * dt, hinge_moment, k2, work[5])
         for i in range(n):
             xs[i] = x[i] + 0.5 * dt * k2[i]
-        derivatives(xs, d, lp, gp, kin, hinge_moment, k3, work[5])
+        derivatives(xs, d, lp, gp, kin, t + 0.5 * dt, hinge_moment, k3, work[5])
         for i in range(n):
             xs[i] = x[i] + dt * k3[i]
-        derivatives(xs, d, lp, gp, kin, hinge_moment, k4, work[5])
+        derivatives(xs, d, lp, gp, kin, t + dt, hinge_moment, k4, work[5])
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    _commit_backlash(x, d, lp, gp, kin)
 
 
 @njit(cache=True, error_model="numpy")
 def computer_frame(x, d, lp, gp, theta_cmd_deg):
-    """The 500 Hz flight-control computer (3.2.1): ADC, command path, PID, DAC, for both lanes."""
+    """The 500 Hz flight-control computer (3.2.1): ADC, command path, PID, DAC, for both lanes.
+
+    An LVDT OMF corrupts the ADC sample (failures.py); a passivated lane's PID is frozen and its
+    DAC current held at zero."""
     ts = gp[L.GP_FRAME_PERIOD]
+    t = d[L.D_FRAME] * ts
     rl = rate_limit(theta_cmd_deg, d[L.D_RATE_LIMITED_CMD], gp[L.GP_RATE_LIMIT], ts)
     d[L.D_RATE_LIMITED_CMD] = rl
     cmd = clamp(rl, gp[L.GP_CMD_MIN], gp[L.GP_CMD_MAX])
@@ -176,8 +220,16 @@ def computer_frame(x, d, lp, gp, theta_cmd_deg):
     for lane in range(2):
         j = L.D_LANE0 + lane * L.N_LANE_DISC
         meas = lp[lane, L.LP_LVDT_GAIN] * x[lane * L.N_LANE_STATE + L.S_LVDT] + lp[lane, L.LP_LVDT_BIAS]
+        ftype = d[j + L.DL_FAIL_TYPE]
+        if ftype != 0.0:
+            meas = lvdt_sample_with_failure(meas, t, ftype, d[j + L.DL_FAIL_ONSET], d[j + L.DL_FAIL_FREQ],
+                                            d[j + L.DL_FAIL_AMP], d[j + L.DL_FAIL_WAVE], d[j + L.DL_FAIL_PHASE])
         d[j + L.DL_LVDT_SAMPLE] = meas
         d[j + L.DL_XP_CMD] = xp_cmd
+        t_pass = d[j + L.DL_PASSIVATED_AT]
+        if t_pass >= 0.0 and t >= t_pass:
+            d[j + L.DL_DAC_CURRENT] = 0.0
+            continue
         err = xp_cmd - meas
         u, integ = pid_step(err, d[j + L.DL_PREV_ERROR], d[j + L.DL_INTEGRAL], gp[L.GP_KP], gp[L.GP_KI],
                             gp[L.GP_KD], gp[L.GP_INT_LIMIT], gp[L.GP_CURRENT_LIMIT], ts, gp[L.GP_PID_FORM],
@@ -206,11 +258,13 @@ SIG_INLET_P = 24
 SIG_RETURN_P = 26
 SIG_SUPPLY_P = 28
 SIG_SPAR_DEG = 30
-N_SIG = 31
+SIG_COIL_CURRENT = 31  # per lane: current in the EHSV coil after failures / passivation, mA
+SIG_MODE = 33  # per lane: mode-select valve position, 0 active .. 1 damped
+N_SIG = 35
 
 
 @njit(cache=True, error_model="numpy")
-def record(x, d, aux, t, row):
+def record(x, d, aux, t, row, switch_time_s):
     row[SIG_TIME] = t
     row[SIG_SURFACE_DEG] = -x[L.S_THETA] * 180.0 / math.pi
     row[SIG_COMMAND_DEG] = d[L.D_RATE_LIMITED_CMD]
@@ -230,26 +284,44 @@ def record(x, d, aux, t, row):
         row[SIG_INLET_P + lane] = x[o + L.S_INLET_P]
         row[SIG_RETURN_P + lane] = x[o + L.S_RETURN_P]
         row[SIG_SUPPLY_P + lane] = x[o + L.S_SUPPLY_P]
+        row[SIG_COIL_CURRENT + lane] = aux[L.A_COIL_CURRENT + lane]
+        row[SIG_MODE + lane] = mode_select_position(t, d[j + L.DL_PASSIVATED_AT], switch_time_s)
     row[SIG_FORCE_FIGHT] = aux[L.A_LOAD] - aux[L.A_LOAD + 1]
     row[SIG_SPAR_DEG] = -aux[L.A_SPAR_ANGLE] * 180.0 / math.pi
 
 
 @njit(cache=True, error_model="numpy")
-def first_nonfinite(x):
+def first_invalid(x, gp):
+    """Index of the first state that is non-finite or outside its physical range (pressures within
+    [GP_VALID_P_MIN, GP_VALID_P_MAX], rams within the stroke +-0.25 in, surface within +-90 deg);
+    -1 when the state is valid. A fixed-step explicit integration that goes unstable lands here."""
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return i
+    for lane in range(2):
+        o = lane * L.N_LANE_STATE
+        for s in (L.S_SUPPLY_P, L.S_INLET_P, L.S_RETURN_P, L.S_P1, L.S_P2):
+            if x[o + s] < gp[L.GP_VALID_P_MIN] or x[o + s] > gp[L.GP_VALID_P_MAX]:
+                return o + s
+        if x[o + L.S_XP] > gp[L.GP_XP_MAX] + 0.25 or x[o + L.S_XP] < gp[L.GP_XP_MIN] - 0.25:
+            return o + L.S_XP
+    if abs(x[L.S_THETA]) > 0.5 * math.pi:
+        return L.S_THETA
     return -1
 
 
 @njit(cache=True, error_model="numpy")
-def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux, work, out, decimation,
-                   out_start):
+def advance_frames(x, d, lp, gp, kin, fat, fat_model, theta_cmd_deg, hinge_moment_inlbf, dx, aux, work, out,
+                   decimation, out_start):
     """Run ``len(theta_cmd_deg)`` computer frames; command and hinge moment are given per frame.
 
+    ``fat`` (N_FATIGUE, k) rainflow states and ``fat_model`` (N_FATIGUE, MODEL_SIZE) damage models
+    of the four rupture points (fatigue.py; rows FAT_ROD/FAT_LUG per lane, layout.py): the reaction
+    loads are fed to them every gp[GP_FATIGUE_DECIMATION] sub-steps; pass (0, k) arrays to skip.
     Records one row of signals every ``decimation`` sub-steps into ``out`` from row ``out_start``
     (pass an empty (0, N_SIG) array to record nothing). Returns (status, rows_written): status is -1
-    when all went well, else the index of the first non-finite state (the frame is in d[D_FRAME]).
+    when all went well, else the index of the first invalid state (first_invalid; the frame is in
+    d[D_FRAME]).
     """
     nsub = int(gp[L.GP_SUBSTEPS])
     dt = gp[L.GP_DT]
@@ -260,15 +332,19 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
     n_frames = theta_cmd_deg.shape[0]
     row = out_start
     n_rows = out.shape[0]
+    fat_every = int(gp[L.GP_FATIGUE_DECIMATION])
+    track_fatigue = fat.shape[0] == L.N_FATIGUE
     for k in range(n_frames):
         computer_frame(x, d, lp, gp, theta_cmd_deg[k])
         frame = d[L.D_FRAME]
         hm = hinge_moment_inlbf[k]
         for j in range(nsub):
-            if decimation > 0 and row < n_rows and (int(frame) * nsub + j) % decimation == 0:
+            step = int(frame) * nsub + j
+            t = step * dt
+            if decimation > 0 and row < n_rows and step % decimation == 0:
                 # aux of the state at the start of this sub-step
-                derivatives(x, d, lp, gp, kin, hm, dx, aux)
-                record(x, d, aux, (frame * nsub + j) * dt, out[row])
+                derivatives(x, d, lp, gp, kin, t, hm, dx, aux)
+                record(x, d, aux, t, out[row], gp[L.GP_MSV_SWITCH_TIME])
                 row += 1
             if euler:
                 # Semi-implicit (symplectic) Euler, one derivative evaluation: the rates advance
@@ -276,7 +352,7 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
                 # chain xv' = v, v' = a, a' = jerk), so the undamped armature mode (~760 Hz) stays
                 # neutrally stable; pressures and filters are forward Euler. Written out here: a
                 # function call per sub-step measurably costs more than the step itself.
-                derivatives(x, d, lp, gp, kin, hm, dx, aux)
+                derivatives(x, d, lp, gp, kin, t, hm, dx, aux)
                 for i in range(n_state):
                     x[i] += dt * dx[i]
                 for lane in range(2):
@@ -286,11 +362,15 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
                     x[o + L.S_SPOOL_V] += dt2 * dx[o + L.S_SPOOL_A]
                     x[o + L.S_SPOOL_X] += dt2 * (dx[o + L.S_SPOOL_V] + dt * dx[o + L.S_SPOOL_A])
                 x[L.S_THETA] += dt2 * dx[L.S_OMEGA]
-                _commit_backlash(x, d, lp, gp, kin)
             else:
-                substep_runge_kutta(x, d, lp, gp, kin, hm, aux, work, 2 if method == 1.0 else 4)
+                substep_runge_kutta(x, d, lp, gp, kin, t, hm, aux, work, 2 if method == 1.0 else 4)
+            _after_step(x, d, lp, gp, kin)
+            if track_fatigue and step % fat_every == 0:
+                # reaction loads Fr1, Fr2 at the start of the sub-step (aux of its derivative call)
+                for r in range(L.N_FATIGUE):
+                    rainflow_push(fat[r], aux[L.A_LOAD + r // 2], fat_model[r])
         d[L.D_FRAME] = frame + 1.0
-        bad = first_nonfinite(x)
+        bad = first_invalid(x, gp)
         if bad >= 0:
             return bad, row - out_start
     return -1, row - out_start
@@ -299,3 +379,6 @@ def advance_frames(x, d, lp, gp, kin, theta_cmd_deg, hinge_moment_inlbf, dx, aux
 def new_work():
     """Scratch arrays of advance_frames: (dx, aux, work)."""
     return np.zeros(L.N_STATE), np.zeros(L.N_AUX), np.zeros((6, L.N_STATE))
+
+
+NO_FATIGUE = (np.zeros((0, 1)), np.zeros((0, 1)))  # pass as (fat, fat_model) to skip the counters

@@ -62,7 +62,15 @@ DL_DAC_CURRENT = 2  # current command held by the DAC, mA (3.2.1.4)
 DL_LVDT_SAMPLE = 3  # ADC sample of the LVDT, in (3.2.1.2)
 DL_BACKLASH_OUT = 4  # backlash (play operator) output angle, rad (3.2.3)
 DL_XP_CMD = 5  # ram position command, in (3.2.1.3.2)
-N_LANE_DISC = 6
+# this run's failure on the lane (failures.py); set by the scenario, constant during a run
+DL_FAIL_TYPE = 6  # failures.NONE, ELECTRICAL_SOLID, ...
+DL_FAIL_ONSET = 7  # s
+DL_FAIL_FREQ = 8  # Hz
+DL_FAIL_AMP = 9  # mA (electrical) or in (LVDT)
+DL_FAIL_WAVE = 10  # failures.SQUARE, SINE, TRIANGLE
+DL_FAIL_PHASE = 11  # rad
+DL_PASSIVATED_AT = 12  # s, time of the (latched) passivation command; -1 while active
+N_LANE_DISC = 13
 N_DISC = D_LANE0 + 2 * N_LANE_DISC
 
 # ---------------------------------------------------------------- lane parameters
@@ -157,7 +165,14 @@ GP_RETURN_INV_RAMP = 66
 GP_ANTICAV_INV_RAMP = 67
 GP_BETA_OVER_V_INLET = 68  # psi/in3
 GP_BETA_OVER_V_RETURN = 69
-N_GLOBAL_PARAM = 70
+GP_MSV_SWITCH_TIME = 70  # s, mode-select valve active -> damped
+GP_DAMPING_ORIFICE = 71  # in2, mode-select valve damping orifice (damped mode)
+GP_FLAPPER_STOP = 72  # rad, armature angle at which the flapper touches a nozzle
+GP_SPOOL_STOP = 73  # in, spool travel to its end caps
+GP_FATIGUE_DECIMATION = 74  # sub-steps between two samples of the loads fed to the rainflow counters
+GP_VALID_P_MIN = 75  # psi: a pressure below this means the integration diverged
+GP_VALID_P_MAX = 76  # psi: ... above this
+N_GLOBAL_PARAM = 77
 
 INTEGRATORS = ("symplectic_euler", "heun", "rk4")
 
@@ -169,4 +184,11 @@ A_RAM_ANGLE = 6  # per lane: actuator angle theta_p from real kinematics, rad (e
 A_SPAR_ANGLE = 8  # theta_s, rad (eq 3.32)
 A_ANTICAV_FLOW = 9  # per lane: Qac1 + Qac2, in3/s
 A_EXT_LEAK_FLOW = 11  # per lane: Qep1 + Qep2 to ambient, in3/s
-N_AUX = 13
+A_COIL_CURRENT = 13  # per lane: current in the EHSV coil after failures / passivation, mA
+N_AUX = 15
+
+# ---------------------------------------------------------------- fatigue counters (fatigue.py)
+# rows of the (N_FATIGUE, k) rainflow state array: lane 1 rod, lane 1 lug, lane 2 rod, lane 2 lug
+FAT_ROD = 0
+FAT_LUG = 1
+N_FATIGUE = 4
