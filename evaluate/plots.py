@@ -131,3 +131,128 @@ def validation_plots(traces, records, outdir: str) -> list[str]:
         plt.close(fig)
         files.append(path)
     return files
+
+
+def omf_plots(traces, records, outdir: str) -> list[str]:
+    """Figs 4-17..4-26 (electrical OMF at 1, 50, 100 Hz and over the sweep), 4-28 and 4-31 (stress
+    against the allowable at the rod and the lug)."""
+    from .omf import allowable_stresses
+    plt = _plt()
+    os.makedirs(outdir, exist_ok=True)
+    files = []
+    for f, fig_loads, fig_surf, fr_t, fs_t in ((1.0, "4_17", "4_18", 5300, 1.4), (50.0, "4_19", "4_20", (1500, 250), 0.23),
+                                                (100.0, "4_21", "4_22", 0, None)):
+        r = traces[f"omf_trace_{f:g}"]
+        t = r["time_s"]
+        span = t >= t[-1] - max(3.0 / f, 0.06)
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        ax.plot(t[span], r["load_lbf_1"][span], label="Fr1 (failed actuator)")
+        ax.plot(t[span], r["load_lbf_2"][span], label="Fr2 (good actuator)")
+        for v in (fr_t if isinstance(fr_t, tuple) else (fr_t,)):
+            if v:
+                ax.axhline(v, color="k", ls=":", lw=1)
+                ax.axhline(-v, color="k", ls=":", lw=1)
+                ax.text(t[span][0], v, f" thesis ~{v} lbf", va="bottom", fontsize=8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("load (lbf)")
+        ax.set_title(f"Fig {fig_loads.replace('_', '-')}: structure loads, electrical OMF at {f:g} Hz (steady state)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(outdir, f"fig_{fig_loads}_omf_loads_{f:g}hz.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        ax.plot(t[span], r["surface_deg"][span])
+        if fs_t:
+            for v in (fs_t, -fs_t):
+                ax.axhline(v, color="k", ls=":", lw=1)
+            ax.text(t[span][0], fs_t, f" thesis +-{fs_t} deg", va="bottom", fontsize=8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("surface angle (deg)")
+        ax.set_title(f"Fig {fig_surf.replace('_', '-')}: surface travel, electrical OMF at {f:g} Hz")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        path = os.path.join(outdir, f"fig_{fig_surf}_omf_surface_{f:g}hz.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    # Fig 4-23: ram 1 at 100 Hz against the backlash
+    r = traces["omf_trace_100"]
+    t = r["time_s"]
+    span = t >= t[-1] - 0.05
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(t[span], r["ram_position_in_1"][span] * 1e3)
+    ax.axhline(1.0, color="k", ls=":", lw=1)
+    ax.axhline(-1.0, color="k", ls=":", lw=1)
+    ax.text(t[span][0], 1.0, " thesis +-0.001 in", va="bottom", fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("ram 1 position (1e-3 in)")
+    ax.set_title("Fig 4-23: ram of the failed actuator, electrical OMF at 100 Hz")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = os.path.join(outdir, "fig_4_23_omf_ram_100hz.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+    # Figs 4-24..4-26: the sweep
+    sweep, rows = traces["omf_sweep_calibrated"]
+    f = np.array([s["freq_hz"] for s in sweep])
+    for fig_id, key, label in (("4_24", "fr1", "actuator 1 (failed)"), ("4_25", "fr2", "actuator 2 (good)")):
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        ax.semilogx(f, [s[f"{key}_max"] for s in sweep], label="max (tension)")
+        ax.semilogx(f, [s[f"{key}_min"] for s in sweep], label="min (compression)")
+        ax.axvline(_thesis(records, "OMF_CUTOFF")["value"], color="C3", ls="--", lw=1)
+        ax.axvline(80, color="k", ls=":", lw=1)
+        ax.text(80, 0, " thesis cut-off ~80 Hz", fontsize=8)
+        ax.set_xlabel("OMF frequency (Hz)")
+        ax.set_ylabel("steady peak load (lbf)")
+        ax.set_title(f"Fig {fig_id.replace('_', '-')}: load on {label}, square-wave electrical OMF")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(outdir, f"fig_{fig_id}_sweep_{key}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.semilogx(f, [s["surface_travel_deg"] for s in sweep])
+    ax.plot([1.0], [2.8], "k*", label="thesis 2.8 deg at 1 Hz")
+    ax.set_xlabel("OMF frequency (Hz)")
+    ax.set_ylabel("surface travel, peak to peak (deg)")
+    ax.set_title("Fig 4-26: surface travel, square-wave electrical OMF")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(outdir, "fig_4_26_sweep_surface.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+    rod_allow, lug_allow = allowable_stresses(f)
+    for fig_id, key, allow, ratio_key, thesis_txt in (
+            ("4_28", "rod_stress_ksi", rod_allow, "_rod_ratio", "thesis: below the allowable everywhere"),
+            ("4_31", "lug_stress_ksi", lug_allow, "_lug_ratio", "thesis bands 0.3-13 Hz and 53-62 Hz")):
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        stress = allow * rows[ratio_key]  # the compared (R-reduced for the lug) peak stress
+        ax.loglog(f, stress, label="peak stress (model)")
+        ax.loglog(f, allow, "k--", label="allowable: 10 % of life per 1-h flight, SF 4")
+        if key == "lug_stress_ksi":
+            for a, b in ((0.3, 13.0), (53.0, 62.0)):
+                ax.axvspan(a, b, color="0.9", zorder=0)
+            ax.text(0.12, allow.min(), thesis_txt, fontsize=8)
+        else:
+            ax.text(0.12, stress.max(), thesis_txt, fontsize=8, va="top")
+        ax.set_ylim(0.1, 3 * max(allow.max(), np.nanmax(stress)))
+        ax.set_xlabel("OMF frequency (Hz)")
+        ax.set_ylabel("stress (ksi)")
+        name = "piston rod (15-5PH H1025, R = -1)" if key == "rod_stress_ksi" else "fixture lug (7050-T74 Kt = 3 stand-in, R = 0)"
+        ax.set_title(f"Fig {fig_id.replace('_', '-')}: {name}", fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(outdir, f"fig_{fig_id}_stress_{key.split('_')[0]}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    return files

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -20,6 +21,7 @@ from hydro_env.plant.surface import natural_frequency_hz
 from hydro_env.rigs import ehsv_frequency_response, surface_frequency_response
 
 from . import metrics
+from .omf import omf_rows, run_sweep, sweep_point
 
 # (id, unit, thesis value as published, band) -- copied exactly from VALIDATION.md (a test checks it)
 ROWS = [
@@ -47,14 +49,33 @@ ROWS = [
     ("EHSV_WHP", "Hz", "79.8", (79.5, 80.1)),
     ("SURF_RES", "Hz", "~55", (52.0, 59.0)),
     ("SURF_FN", "Hz", "56.27", (56.0, 56.5)),
+    ("OMF1_FR1", "lbf", "~5300", (4700.0, 5800.0)),
+    ("OMF1_FR2", "lbf", "~5300", (4700.0, 5800.0)),
+    ("OMF1_SURF", "deg", "~1.4", (1.1, 1.7)),
+    ("OMF50_FR1", "lbf", "~1500", (1100.0, 1900.0)),
+    ("OMF50_FR2", "lbf", "~250", (100.0, 450.0)),
+    ("OMF50_SURF", "deg", "~0.23", (0.15, 0.32)),
+    ("OMF100_XP1", "in", "~0.001", (0.0005, 0.002)),
+    ("OMF100_LOAD", "-", "~0 (inside backlash)", (0.0, 0.05)),
+    ("OMF_CUTOFF", "Hz", "~80", (70.0, 95.0)),
+    ("FAT_LUG_LO_START", "Hz", "0.3", (0.2, 0.45)),
+    ("FAT_LUG_LO_END", "Hz", "~13", (10.0, 16.0)),
+    ("FAT_LUG_HI_START", "Hz", "~53", (50.0, 56.0)),
+    ("FAT_LUG_HI_END", "Hz", "~62", (59.0, 66.0)),
+    ("FAT_ROD_MAX", "-", "< 1 everywhere", (0.0, 1.0)),
 ]
 # Rows the model does not reach, with the reason (docs/validation.md). Never re-banded.
 KNOWN_MISSES = {
     "STEP_P15_FF_TP": "prediction, not fitted: with the ff_gen tolerances the peak comes ~0.06 s later than the "
-                      "thesis's; the model is better damped after the rate-limited ramp (see also "
-                      "STEP_P15_AID_MP, 1.15 % vs 2.4 %), and no free choice moves it (docs/validation.md)",
-    "STEP_P15_FF_MP": "prediction, not fitted: overshoot ~0.5 % against the thesis's 1.6 %, at the band's lower "
-                      "edge; same cause as STEP_P15_FF_TP (docs/validation.md)",
+                      "thesis's; the model is better damped after the rate-limited ramp, and no free choice moves "
+                      "it (docs/validation.md)",
+    "FAT_LUG_LO_END": "prediction: the model's force-fight load falls off faster between 5 and 15 Hz than the "
+                      "thesis's (1460 lbf at 13 Hz where the thesis's band edge implies ~2100 lbf), so the first "
+                      "lug band ends at ~8 Hz; with Ka rigid instead of in series it ends at 11.8 Hz but "
+                      "STEP_P15_FF_LOAD leaves its band (docs/validation.md)",
+    "FAT_LUG_HI_END": "prediction: the coupled surface/actuator resonance sits ~2 Hz below the thesis's, so the "
+                      "second lug band (51.6 .. 58.3 Hz) ends before 59 Hz; Ka in series lowers that mode "
+                      "(rigid: 49.7 .. 61.9 Hz) (docs/validation.md)",
 }
 FITTED_ROWS = {"STEP_P15_TR", "STEP_P15_TD", "STEP_P15_MP", "STEP_M25_TR", "STEP_M25_TD", "FR_BW", "FR_GM", "FR_PM"}
 
@@ -128,7 +149,8 @@ def closed_loop_response(variants: dict[str, PlantParameters], freqs=FR_FREQS_HZ
 
 
 # ------------------------------------------------------------------ report
-def compute_rows(jobs: int | None = None, keep_traces: bool = False, overrides: dict | None = None):
+def compute_rows(jobs: int | None = None, keep_traces: bool = False, overrides: dict | None = None,
+                 progress: bool = False):
     """All rows, for the literal and the calibrated model. ``overrides`` (e.g. {"substep_s": 5e-6})
     apply to every model of the report (the convergence check uses it)."""
     t0 = time.perf_counter()
@@ -179,6 +201,15 @@ def compute_rows(jobs: int | None = None, keep_traces: bool = False, overrides: 
     }
     for name in values:
         values[name].update(block)
+    # OMF sweep (Run_EF.m): electrical OMF on actuator 1, 100 mA square through the 8 mA limit
+    for name in ("literal", "calibrated"):
+        sweep = run_sweep(nominal[name].values, jobs=jobs, progress=progress, label=f"OMF sweep ({name})")
+        rows = omf_rows(sweep)
+        traces[f"omf_sweep_{name}"] = (sweep, rows)
+        values[name].update({k: v for k, v in rows.items() if not k.startswith("_")})
+    if keep_traces:
+        for f in (1.0, 50.0, 100.0):
+            traces[f"omf_trace_{f:g}"] = sweep_point(nominal["calibrated"].values, f, keep_trace=True)["trace"]
     records = []
     for rid, unit, thesis, band in ROWS:
         val = float(values["calibrated"][rid])
@@ -237,7 +268,7 @@ def convergence(jobs: int | None = None, factor: float = 0.5) -> int:
 
 
 def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None) -> int:
-    records, elapsed, traces = compute_rows(jobs=jobs, keep_traces=True)
+    records, elapsed, traces = compute_rows(jobs=jobs, keep_traces=True, progress=sys.stderr.isatty())
     print(format_table(records))
     print(f"validation computed in {elapsed:.1f} s")
     if json_path:
@@ -245,7 +276,7 @@ def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int |
             json.dump(records, fh, indent=2)
         print(f"wrote {json_path}")
     if plots_dir:
-        from .plots import validation_plots
-        files = validation_plots(traces, records, plots_dir)
+        from .plots import omf_plots, validation_plots
+        files = validation_plots(traces, records, plots_dir) + omf_plots(traces, records, plots_dir)
         print(f"wrote {len(files)} figures to {plots_dir}")
     return 0

@@ -550,11 +550,11 @@ def projected_budget_used(damage_rate_per_s: float, budget: float = BUDGET_PER_F
 
 # ---- the thesis's two rupture points per lane, for the plant kernel -------------------------------
 def thesis_rupture_points():
-    """(curve, point) for the rod and the lug as the thesis treats them (4.3.1): the lug at R = 0
-    ("subjected to tension loads only, thus the stress ratio to be considered is equal to zero")."""
-    import dataclasses
-    lug = dataclasses.replace(point_surface_lug(), r_ratio_fixed=0.0)
-    return ((sn_15_5ph_h1025_unnotched(), point_piston_rod()), (sn_7050_t74_die_forging_kt3(), lug))
+    """(curve, point) for the rod and the lug as the thesis treats them (4.3.1). The lug's cycles take
+    R = lo/hi of the clipped (tension-only) stress: a load that reverses gives R = 0, the thesis's
+    value, while the small ripple cycles riding on a peak (R ~ 1) do not count as 0 -> peak cycles,
+    which a fixed R = 0 would do."""
+    return ((sn_15_5ph_h1025_unnotched(), point_piston_rod()), (sn_7050_t74_die_forging_kt3(), point_surface_lug()))
 
 
 def kernel_damage_models(rupture_points=None, scatter_factor: float = SCATTER_FACTOR) -> np.ndarray:

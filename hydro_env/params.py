@@ -125,7 +125,7 @@ def thesis_nominal() -> dict[str, Any]:
         "cavitation_floor_psi": -14.0,  # choice: ~0 psia
         # surface (3.2.3)
         "backlash_rad": (0.06 * deg, 0.06 * deg),  # Backlash1/2 ("+-0.06 deg")
-        "backlash_reading": "half_width",  # choice: the thesis's "+-0.06 deg = +-0.0043 in" (4.3.1)
+        "backlash_reading": "total_width",  # choice: Simulink Backlash block semantics (docs/parameters.md)
         "lug_stiffness_inlbf_per_rad": (1.5e6, 1.5e6),  # Kl1/2
         "surface_stiffness_inlbf_per_rad": 1.5e6,  # Kstr
         "surface_damping_inlbf_s_per_rad": 3e3,  # Bstr
@@ -133,7 +133,7 @@ def thesis_nominal() -> dict[str, Any]:
         # not in the thesis model (docs/failures.md)
         "mode_select_switch_time_s": 0.03,  # choice: solenoid mode-select valve, tens of ms
         "damping_orifice_area_in2": 0.004,  # choice: damped-mode orifice (docs/failures.md)
-        "flapper_stop_in": 0.002,  # choice: flapper-nozzle gap, travel of xf = r*theta
+        "flapper_stop_in": 0.05,  # choice: xf = r*theta travel, ~2x the linear first stage's swing at a full current reversal
         "spool_stop_in": 0.25,  # choice: spool travel = slot length (Xlenght)
         "fatigue_sample_period_s": 1e-4,  # choice: loads sampled at 10 kHz for the rainflow counters
     }

@@ -40,6 +40,7 @@ SIGNALS = {
     "spar_deg": K.SIG_SPAR_DEG,
     "coil_current_ma_1": K.SIG_COIL_CURRENT, "coil_current_ma_2": K.SIG_COIL_CURRENT + 1,
     "mode_select_1": K.SIG_MODE, "mode_select_2": K.SIG_MODE + 1,
+    "lvdt_sensor_in_1": K.SIG_LVDT_SENSOR, "lvdt_sensor_in_2": K.SIG_LVDT_SENSOR + 1,
 }
 assert len(SIGNALS) == K.N_SIG
 

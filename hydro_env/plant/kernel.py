@@ -260,11 +260,12 @@ SIG_SUPPLY_P = 28
 SIG_SPAR_DEG = 30
 SIG_COIL_CURRENT = 31  # per lane: current in the EHSV coil after failures / passivation, mA
 SIG_MODE = 33  # per lane: mode-select valve position, 0 active .. 1 damped
-N_SIG = 35
+SIG_LVDT_SENSOR = 35  # per lane: what a healthy LVDT reads now (Tol * filtered position + bias), in
+N_SIG = 37
 
 
 @njit(cache=True, error_model="numpy")
-def record(x, d, aux, t, row, switch_time_s):
+def record(x, d, lp, aux, t, row, switch_time_s):
     row[SIG_TIME] = t
     row[SIG_SURFACE_DEG] = -x[L.S_THETA] * 180.0 / math.pi
     row[SIG_COMMAND_DEG] = d[L.D_RATE_LIMITED_CMD]
@@ -285,6 +286,7 @@ def record(x, d, aux, t, row, switch_time_s):
         row[SIG_RETURN_P + lane] = x[o + L.S_RETURN_P]
         row[SIG_SUPPLY_P + lane] = x[o + L.S_SUPPLY_P]
         row[SIG_COIL_CURRENT + lane] = aux[L.A_COIL_CURRENT + lane]
+        row[SIG_LVDT_SENSOR + lane] = lp[lane, L.LP_LVDT_GAIN] * x[o + L.S_LVDT] + lp[lane, L.LP_LVDT_BIAS]
         row[SIG_MODE + lane] = mode_select_position(t, d[j + L.DL_PASSIVATED_AT], switch_time_s)
     row[SIG_FORCE_FIGHT] = aux[L.A_LOAD] - aux[L.A_LOAD + 1]
     row[SIG_SPAR_DEG] = -aux[L.A_SPAR_ANGLE] * 180.0 / math.pi
@@ -344,7 +346,7 @@ def advance_frames(x, d, lp, gp, kin, fat, fat_model, theta_cmd_deg, hinge_momen
             if decimation > 0 and row < n_rows and step % decimation == 0:
                 # aux of the state at the start of this sub-step
                 derivatives(x, d, lp, gp, kin, t, hm, dx, aux)
-                record(x, d, aux, t, out[row], gp[L.GP_MSV_SWITCH_TIME])
+                record(x, d, lp, aux, t, out[row], gp[L.GP_MSV_SWITCH_TIME])
                 row += 1
             if euler:
                 # Semi-implicit (symplectic) Euler, one derivative evaluation: the rates advance
