@@ -5,6 +5,8 @@
 * realtime_factor: simulated seconds per wall second on one core (= substep_s / time per sub-step).
 * jit_cold_start_s: a fresh interpreter with an empty numba cache: import + compile + 1 frame.
 * jit_warm_start_s: a fresh interpreter with the cache filled: import + load + 1 frame.
+* plant_with_fatigue_ns_per_substep: the same with the four online rainflow counters running.
+* omf_sweep_208_freqs_s: the thesis's electrical-OMF sweep (Run_EF.m), all cores.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import time
 import numpy as np
 
 from hydro_env import PlantParameters, calibrated
+from hydro_env import fatigue as F
 from hydro_env.plant import kernel as K
 from hydro_env.plant import layout as L
 
@@ -38,7 +41,7 @@ def _start_time(cache_dir: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3) -> dict:
+def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3, fatigue: bool = False) -> dict:
     ts = params.glob[L.GP_FRAME_PERIOD]
     n_frames = int(round(seconds / ts))
     cmd = 5.0 * np.sin(2 * np.pi * 1.0 * np.arange(n_frames) * ts)  # a 1 Hz, 5 deg manoeuvre
@@ -46,13 +49,16 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3)
     dx, aux, work = K.new_work()
     empty = np.zeros((0, K.N_SIG))
     x, d = params.initial_state()
-    K.advance_frames(x, d, params.lane, params.glob, params.kin, *K.NO_FATIGUE, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
+    fat, model = (F.kernel_rainflow_states(), F.kernel_damage_models()) if fatigue else K.NO_FATIGUE
+    K.advance_frames(x, d, params.lane, params.glob, params.kin, fat, model, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
     best = np.inf
     for _ in range(repeats):
         x, d = params.initial_state()
+        if fatigue:
+            fat = F.kernel_rainflow_states()
         t0 = time.perf_counter()
-        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, *K.NO_FATIGUE, cmd, hm, dx, aux, work,
-                                         empty, 0, 0)
+        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, fat, model, cmd, hm, dx, aux,
+                                         work, empty, 0, 0)
         best = min(best, time.perf_counter() - t0)
         if status >= 0:
             raise RuntimeError("plant diverged during the benchmark")
@@ -65,6 +71,14 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3)
 def run(seconds: float = 5.0) -> dict:
     params = PlantParameters(calibrated())
     res = plant_speed(params, seconds)
+    fat = plant_speed(params, seconds, fatigue=True)
+    res["plant_with_fatigue_ns_per_substep"] = fat["plant_ns_per_substep"]
+    res["realtime_factor_with_fatigue"] = fat["realtime_factor"]
+    from .omf import run_sweep
+    t0 = time.perf_counter()
+    run_sweep(params.values, progress=False)
+    res["omf_sweep_208_freqs_s"] = time.perf_counter() - t0
+    res["omf_sweep_jobs"] = os.cpu_count()
     with tempfile.TemporaryDirectory() as cache:
         res["jit_cold_start_s"] = _start_time(cache)
         res["jit_warm_start_s"] = min(_start_time(cache) for _ in range(3))
@@ -78,6 +92,10 @@ def main(json_path: str | None = None, seconds: float = 5.0) -> int:
     print(f"plant_ns_per_substep  {res['plant_ns_per_substep']:8.1f} ns   (target <= 200; {res['integrator']}, "
           f"dt = {res['substep_s']:g} s)")
     print(f"realtime_factor       {res['realtime_factor']:8.1f} x    (target >= 50, one core)")
+    print(f"with fatigue counters {res['plant_with_fatigue_ns_per_substep']:8.1f} ns   "
+          f"({res['realtime_factor_with_fatigue']:.1f}x real time)")
+    print(f"omf_sweep_208_freqs_s {res['omf_sweep_208_freqs_s']:8.2f} s    (target <= 20 on 2 cores; "
+          f"{res['omf_sweep_jobs']} workers)")
     print(f"jit_cold_start_s      {res['jit_cold_start_s']:8.2f} s")
     print(f"jit_warm_start_s      {res['jit_warm_start_s']:8.2f} s    (target <= 1)")
     if json_path:

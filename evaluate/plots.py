@@ -256,3 +256,41 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
         plt.close(fig)
         files.append(path)
     return files
+
+
+def damped_force_velocity(params, outdir: str) -> str:
+    """Force-velocity curve of a passivated (damped) actuator: lane 1 damped from t = 0, lane 2 drives
+    the surface with ramps of 5 .. 40 deg/s; resisting force Ap*(P1 - P2) against ram velocity, with
+    the orifice law of the damping orifice in parallel with the internal leakage (eq 3.9)."""
+    import math
+
+    from hydro_env import simulate
+    plt = _plt()
+    os.makedirs(outdir, exist_ok=True)
+    v_meas, f_meas = [], []
+    for rate in (2.5, 5.0, 10.0, 20.0, 30.0, 40.0):
+        res = simulate(params, lambda t, r=rate: np.clip(r * (t - 0.2), 0.0, 12.0), 0.0, 0.2 + 12.0 / rate,
+                       decimation=100, passivations={1: 0.0})
+        t = res["time_s"]
+        sel = (t > 0.2 + 0.3 * 12.0 / rate) & (t < 0.2 + 0.9 * 12.0 / rate)
+        v = np.gradient(res["ram_position_in_1"], t)[sel]
+        dp = (res["chamber1_pressure_psi_1"] - res["chamber2_pressure_psi_1"])[sel]
+        v_meas.append(float(np.mean(-v)))
+        f_meas.append(float(np.mean(dp)) * params.values["piston_area_in2"][0])
+    g = params.values
+    k = g["orifice_cd"] * math.sqrt(2 / 8.965e-5) * (g["damping_orifice_area_in2"] + g["internal_leak_area_in2"])
+    ap = g["piston_area_in2"][0]
+    vv = np.linspace(0, 1.1 * max(v_meas), 100)
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.plot(vv, ap * (ap * vv / k) ** 2, "k--", label="orifice law: F = Ap (Ap v / (Cd A sqrt(2/rho)))^2")
+    ax.plot(v_meas, f_meas, "o", label="simulated (lane 2 drives, lane 1 damped)")
+    ax.set_xlabel("ram velocity (in/s)")
+    ax.set_ylabel("hydraulic resisting force Ap (P1 - P2) (lbf)")
+    ax.set_title(f"Damped mode: orifice {g['damping_orifice_area_in2']} in2 (+ internal leakage)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(outdir, "fig_damped_force_velocity.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path, list(zip(v_meas, f_meas))
