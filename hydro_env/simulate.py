@@ -113,6 +113,19 @@ class SimulationResult(Mapping):
         names = ("rod_1", "lug_1", "rod_2", "lug_2")
         return {n: float(st[r, F.S_DAMAGE]) for r, n in enumerate(names)}
 
+    def fatigue_summary(self, budget: float = F.BUDGET_PER_FLIGHT, flight_time_s: float = F.FLIGHT_TIME_S):
+        """Per rupture point: damage so far (residue closed), mean damage rate over the run (1/s),
+        fraction of the flight's budget used so far, and the fraction a whole flight at that rate
+        would use (thesis 4.3.1: 10 % of life per 1-hour flight, scatter factor 4 in the damage)."""
+        dmg = self.damage(close_residue=True)
+        duration = float(self.table[-1, K.SIG_TIME] - self.table[0, K.SIG_TIME]) if len(self.table) > 1 else 0.0
+        out = {}
+        for name, d in dmg.items():
+            rate = d / duration if duration > 0 else 0.0
+            out[name] = {"damage": d, "damage_rate_per_s": rate, "budget_used": F.budget_used(d, budget),
+                         "flight_budget_used_at_this_rate": F.projected_budget_used(rate, budget, flight_time_s)}
+        return out
+
     def __getitem__(self, name):
         if name not in SIGNALS:
             raise KeyError(f"unknown signal {name!r}; available: {sorted(SIGNALS)}")

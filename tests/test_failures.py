@@ -155,3 +155,18 @@ def test_online_miner_damage_matches_the_cycle_count():
     assert dmg["rod_1"] < 1e-9  # the rod is far below its curve (thesis Fig 4-28)
     healthy = simulate(P, 0.0, 0.0, 1.0, fatigue=True).damage(close_residue=True)
     assert max(healthy.values()) < 1e-12
+
+
+def test_fatigue_summary_agrees_with_the_thesis_bands():
+    """A 100 mA square electrical OMF spends the flight's lug budget at 1 Hz (inside the thesis's
+    0.3 .. 13 Hz band) and not at 30 Hz (between the bands); the rod never (Fig 4-28)."""
+    out = {}
+    for f in (1.0, 30.0):
+        res = simulate(P, 0.0, 0.0, 3.0, decimation=50, failures=[OMF("electrical_solid", 1, 0.0, f, 100.0)],
+                       fatigue=True)
+        out[f] = res.fatigue_summary()
+    assert out[1.0]["lug_1"]["flight_budget_used_at_this_rate"] > 1.0
+    assert out[30.0]["lug_1"]["flight_budget_used_at_this_rate"] < 0.5
+    assert out[1.0]["rod_1"]["flight_budget_used_at_this_rate"] < 1e-6
+    s = out[1.0]["lug_1"]
+    assert s["budget_used"] == pytest.approx(s["damage"] / 0.10)
