@@ -15,6 +15,10 @@ def build_parser():
     c.add_argument("--jobs", type=int, default=None)
     cv = sub.add_parser("convergence", help="halve the integrator step and report how far each row moves")
     cv.add_argument("--jobs", type=int, default=None)
+    dm = sub.add_parser("damage-map", help="which OMFs are damaging, by type, amplitude and frequency")
+    dm.add_argument("--out", metavar="DIR", default="docs/figures", help="where the figures go")
+    dm.add_argument("--json", metavar="FILE")
+    dm.add_argument("--jobs", type=int, default=None)
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -32,6 +36,10 @@ def main(argv=None):
     if args.command == "convergence":
         from .validate import convergence
         return convergence(args.jobs)
+    if args.command == "damage-map":
+        from .damage_map import main as dmain
+        dmain(args.out, args.json, args.jobs)
+        return 0
     if args.command == "bench":
         from .bench import main as bmain
         return bmain(args.json, args.seconds)

@@ -127,6 +127,23 @@ def bands_above(freqs, ratio):
     return bands
 
 
+def lug_ratio(sweep: list[dict]) -> np.ndarray:
+    """Per sweep point: the lug's Seq = Smax (1 - R)^m (the curve's mean-stress form) over the stress
+    the curve allows at that cycle rate; > 1 is damaging."""
+    freqs = np.array([s["freq_hz"] for s in sweep], float)
+    _rod_allow, lug_allow = allowable_stresses(freqs)
+    (_rc, _rp), (lug_curve, _lp) = F.thesis_rupture_points()
+    m = lug_curve.mean_exponent_m
+    return np.array([s["lug_stress_ksi"] * (1.0 - s["lug_r"]) ** m for s in sweep]) / lug_allow
+
+
+def rod_ratio(sweep: list[dict]) -> np.ndarray:
+    """Per sweep point: the rod's peak stress over half the curve's allowable (R = -1, thesis)."""
+    freqs = np.array([s["freq_hz"] for s in sweep], float)
+    rod_allow, _lug_allow = allowable_stresses(freqs)
+    return np.array([s["rod_stress_ksi"] for s in sweep]) / rod_allow
+
+
 def omf_rows(sweep: list[dict]) -> dict[str, float]:
     """OMF1_*, OMF50_*, OMF100_*, OMF_CUTOFF and FAT_* from one electrical-OMF sweep."""
     by_f = {round(s["freq_hz"], 3): s for s in sweep}
@@ -147,19 +164,15 @@ def omf_rows(sweep: list[dict]) -> dict[str, float]:
     loaded = peaks >= NO_LOAD_FRACTION * s1["peak_load_lbf"]
     idx = np.flatnonzero(loaded)
     rows["OMF_CUTOFF"] = float(freqs[idx[-1] + 1]) if idx.size and idx[-1] + 1 < len(freqs) else math.nan
-    rod_allow, lug_allow = allowable_stresses(freqs)
-    # Seq = Smax (1 - R)^m of the lug curve: compare the peak tension, reduced by the cycle's R
-    (_rc, _rp), (lug_curve, _lp) = F.thesis_rupture_points()
-    m = lug_curve.mean_exponent_m
-    lug_ratio = np.array([s["lug_stress_ksi"] * (1.0 - s["lug_r"]) ** m for s in sweep]) / lug_allow
-    rod_ratio = np.array([s["rod_stress_ksi"] for s in sweep]) / rod_allow
-    bands = bands_above(freqs, lug_ratio)
+    lug = lug_ratio(sweep)
+    rod = rod_ratio(sweep)
+    bands = bands_above(freqs, lug)
     lo = bands[0] if bands else (math.nan, math.nan)
     hi = bands[1] if len(bands) > 1 else (math.nan, math.nan)  # the second band, whatever it is
     rows.update(FAT_LUG_LO_START=lo[0], FAT_LUG_LO_END=lo[1], FAT_LUG_HI_START=hi[0], FAT_LUG_HI_END=hi[1],
-                FAT_ROD_MAX=float(np.max(rod_ratio)))
+                FAT_ROD_MAX=float(np.max(rod)))
     rows["_lug_bands"] = bands
-    rows["_lug_ratio"] = lug_ratio
-    rows["_rod_ratio"] = rod_ratio
+    rows["_lug_ratio"] = lug
+    rows["_rod_ratio"] = rod
     rows["_freqs"] = freqs
     return rows

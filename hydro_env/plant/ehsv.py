@@ -22,7 +22,6 @@ from numba import njit
 from .orifice import orifice_flow_in3_s
 
 
-@njit(cache=True, error_model="numpy")
 def torque_motor_gain_inlb_per_ma(armature_radius_in, air_gap_in, coil_turns, magnet_flux_maxwell):
     """Kt = 4.43e-8 * 4 * (a/g) * Nc * phi (Load_Parameters.m), read as in.lbf per mA (MODEL_NOTES)."""
     return 4.43e-8 * 4.0 * (armature_radius_in / air_gap_in) * coil_turns * magnet_flux_maxwell

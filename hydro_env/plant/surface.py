@@ -53,12 +53,19 @@ def kinematics_table(neutral_length_in, hinge_distance_in, horn_radius_in, neutr
     """
     import numpy as np
     xs = np.linspace(x_start_in, x_end_in, n)
+    # eq 3.37-3.38 vectorised (the same formulas as real_kinematics / series_stiffness, checked by a test)
+    length = neutral_length_in + xs
+    c = np.clip((hinge_distance_in ** 2 + horn_radius_in ** 2 - length ** 2) / (2.0 * hinge_distance_in * horn_radius_in),
+                -1.0, 1.0)
+    theta = np.arccos(c)
+    arm = hinge_distance_in * horn_radius_in * np.sin(theta) / length
     tab = np.empty((3, n))
-    for i, xp in enumerate(xs):
-        th, arm = real_kinematics(xp, neutral_length_in, hinge_distance_in, horn_radius_in, neutral_angle_rad)
-        tab[0, i] = th
-        tab[1, i] = 1.0 / arm
-        tab[2, i] = series_stiffness(lug_stiffness, actuator_stiffness, arm)
+    tab[0] = theta - neutral_angle_rad
+    tab[1] = 1.0 / arm
+    if actuator_stiffness > 0.0:
+        tab[2] = 1.0 / (1.0 / lug_stiffness + 1.0 / (actuator_stiffness * arm * arm))
+    else:
+        tab[2] = lug_stiffness
     return tab
 
 
