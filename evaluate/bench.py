@@ -68,6 +68,69 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3,
             "simulated_s": seconds}
 
 
+def _make_single_env():
+    from hydro_env.env import ElevatorOMFEnv
+    return ElevatorOMFEnv()
+
+
+def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8) -> dict:
+    """Simulated seconds per wall second through the Python APIs at the default decision period:
+    the single env (one core), the native batch (num_envs, all cores), SB3's SubprocVecEnv over
+    single envs (subproc_envs worker processes), all with action 0 (keep)."""
+    from hydro_env.env import ElevatorOMFEnv
+    from hydro_env.vector_env import ElevatorOMFVectorEnv
+    out = {}
+    env = ElevatorOMFEnv()
+    dt_step = env.decision_frames * env.batch.frame_s
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(0)
+    best = np.inf
+    for rep in range(3):
+        env.reset(seed=rep)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            _o, _r, term, trunc, _i = env.step(0)
+            if term or trunc:
+                env.reset()
+        best = min(best, time.perf_counter() - t0)
+    out["env_realtime_factor"] = steps * dt_step / best
+    out["env_step_us"] = best / steps * 1e6
+    venv = ElevatorOMFVectorEnv(num_envs=num_envs)
+    venv.reset(seed=0)
+    acts = np.zeros(num_envs, dtype=np.int64)
+    for _ in range(5):
+        venv.step(acts)
+    k = max(20, steps // 10)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(k):
+            venv.step(acts)
+        best = min(best, time.perf_counter() - t0)
+    out["vector_realtime_factor"] = num_envs * k * dt_step / best
+    out["vector_num_envs"] = num_envs
+    try:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+    except ImportError:  # the train extra is not installed
+        out["subproc_realtime_factor"] = None
+    else:
+        sub = SubprocVecEnv([_make_single_env for _ in range(subproc_envs)])
+        sub.reset()
+        a = np.zeros(subproc_envs, dtype=np.int64)
+        for _ in range(20):
+            sub.step(a)
+        k = max(50, steps // 4)
+        t0 = time.perf_counter()
+        for _ in range(k):
+            sub.step(a)
+        el = time.perf_counter() - t0
+        sub.close()
+        out["subproc_realtime_factor"] = subproc_envs * k * dt_step / el
+        out["subproc_num_envs"] = subproc_envs
+    return out
+
+
 def run(seconds: float = 5.0) -> dict:
     params = PlantParameters(calibrated())
     res = plant_speed(params, seconds)
@@ -79,6 +142,7 @@ def run(seconds: float = 5.0) -> dict:
     run_sweep(params.values, progress=False)
     res["omf_sweep_208_freqs_s"] = time.perf_counter() - t0
     res["omf_sweep_jobs"] = os.cpu_count()
+    res.update(env_speed())
     with tempfile.TemporaryDirectory() as cache:
         res["jit_cold_start_s"] = _start_time(cache)
         res["jit_warm_start_s"] = min(_start_time(cache) for _ in range(3))
@@ -96,6 +160,13 @@ def main(json_path: str | None = None, seconds: float = 5.0) -> int:
           f"({res['realtime_factor_with_fatigue']:.1f}x real time)")
     print(f"omf_sweep_208_freqs_s {res['omf_sweep_208_freqs_s']:8.2f} s    (target <= 20 on 2 cores; "
           f"{res['omf_sweep_jobs']} workers)")
+    print(f"env_realtime_factor   {res['env_realtime_factor']:8.1f} x    (single env, one core, "
+          f"{res['env_step_us']:.0f} us per 20 ms step; target >= 50)")
+    print(f"vector_realtime_factor{res['vector_realtime_factor']:8.1f} x    (native batch of {res['vector_num_envs']}, "
+          f"all cores; target >= 4x env)")
+    if res["subproc_realtime_factor"] is not None:
+        print(f"subproc_realtime_factor{res['subproc_realtime_factor']:7.1f} x    (SB3 SubprocVecEnv, "
+              f"{res['subproc_num_envs']} workers; target: batch >= 5x this)")
     print(f"jit_cold_start_s      {res['jit_cold_start_s']:8.2f} s")
     print(f"jit_warm_start_s      {res['jit_warm_start_s']:8.2f} s    (target <= 1)")
     if json_path:

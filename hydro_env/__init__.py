@@ -4,3 +4,10 @@ from .params import (PlantParameters, calibrated, parameter_set, thesis_force_fi
 from .simulate import OMF, SIGNALS, PlantDivergedError, SimulationResult, simulate  # noqa: F401
 
 __version__ = "0.1.0"
+
+import gymnasium as _gym
+
+ENV_ID = "HydroOMF/ElevatorOMF-v0"
+if ENV_ID not in _gym.registry:
+    _gym.register(id=ENV_ID, entry_point="hydro_env.env:ElevatorOMFEnv",
+                  vector_entry_point="hydro_env.vector_env:ElevatorOMFVectorEnv")

@@ -568,3 +568,17 @@ def kernel_damage_models(rupture_points=None, scatter_factor: float = SCATTER_FA
 def kernel_rainflow_states(stack_size: int = 128) -> np.ndarray:
     """(4, k) fresh rainflow states, one per rupture point and lane."""
     return np.ascontiguousarray(np.stack([rainflow_state_new(stack_size) for _ in range(4)]))
+
+
+@numba.njit(cache=True)
+def damage_with_residue(states, models, scratch, out):
+    """Damage so far of a batch of counters, the open residue counted as half cycles (as at the end
+    of a flight), without disturbing the counters: states (n, 4, k), models (4, MODEL_SIZE),
+    scratch (k,), out (n, 4). The closed-cycle damage alone lags a growing oscillation by up to
+    ~1.5 cycles (a cycle is booked when it closes); this is the damage the structure has seen."""
+    for i in range(states.shape[0]):
+        for r in range(states.shape[1]):
+            for j in range(states.shape[2]):
+                scratch[j] = states[i, r, j]
+            _close(scratch, models[r], scratch, False)
+            out[i, r] = scratch[S_DAMAGE]

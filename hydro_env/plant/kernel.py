@@ -7,7 +7,7 @@ over ``substeps`` fixed sub-steps. After every frame the state is checked for no
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from . import layout as L
 from .cylinder import (chamber_pressure_rate_psi_s, chamber_volumes_in3, end_stop_force_lbf,
@@ -384,3 +384,23 @@ def new_work():
 
 
 NO_FATIGUE = (np.zeros((0, 1)), np.zeros((0, 1)))  # pass as (fat, fat_model) to skip the counters
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def advance_batch(x, d, lp, gp, kin, fat, fat_model, cmd, hm, dx, aux, work, out, decimation, status):
+    """advance_frames for a batch of plants (leading axis), in parallel across the cores (prange):
+    plant i on its own rows of every array; status[i] as advance_frames returns it."""
+    for i in prange(x.shape[0]):
+        s, _rows = advance_frames(x[i], d[i], lp[i], gp, kin[i], fat[i], fat_model, cmd[i], hm[i], dx[i], aux[i],
+                                  work[i], out[i], decimation, 0)
+        status[i] = s
+
+
+@njit(cache=True, error_model="numpy")
+def advance_batch_serial(x, d, lp, gp, kin, fat, fat_model, cmd, hm, dx, aux, work, out, decimation, status):
+    """advance_batch one plant after the other (a batch of one, or a subset). A separate function,
+    not a second compile of the same one: numba's cache would give both the same entry."""
+    for i in range(x.shape[0]):
+        s, _rows = advance_frames(x[i], d[i], lp[i], gp, kin[i], fat[i], fat_model, cmd[i], hm[i], dx[i], aux[i],
+                                  work[i], out[i], decimation, 0)
+        status[i] = s

@@ -1,0 +1,265 @@
+"""The episode machinery shared by the single and the batched environment (one copy of the logic).
+
+A ``PlantBatch`` holds N plants as stacked arrays (state, memory, lane parameters, kinematics
+tables, fatigue counters) and steps them all in one numba call: ``advance_batch`` (parallel over
+plants) or ``advance_batch_serial`` for a batch of one. It turns the recorded 500 Hz frames into
+what the flight-control computer sees (observations, with sensor noise and quantisation), scores
+the fatigue damage against the exposure budget and keeps the episode bookkeeping.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fatigue as F
+from .params import PlantParameters
+from .plant import kernel as K
+from .plant import layout as L
+
+# observation features per 500 Hz frame, and the fixed physical ranges that scale them to ~[-1, 1]
+FEATURES = ("lvdt_in_1", "lvdt_in_2", "delta_p_psi_1", "delta_p_psi_2", "current_cmd_ma_1", "current_cmd_ma_2",
+            "surface_cmd_deg", "mode_1", "mode_2")
+FEATURE_SCALE = np.array([2.0, 2.0, 3000.0, 3000.0, 8.0, 8.0, 25.0, 1.0, 1.0])
+N_FEATURES = len(FEATURES)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the reward terms (all in units of the exposure budget)."""
+
+    damage_weight: float = 1.0  # per unit of budget spent
+    false_passivation_penalty: float = 1.0  # passivating a healthy lane
+    structure_penalty: float = 1.0  # budget spent: the structure's fatigue allowance is gone
+    surface_lost_penalty: float = 1.0  # both lanes passivated
+
+    def __post_init__(self):
+        for k, v in self.__dict__.items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"reward {k} must be a finite number >= 0, got {v!r}")
+
+
+def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGHT,
+                    flight_time_s: float = F.FLIGHT_TIME_S) -> float:
+    """Miner damage an OMF may cause in ``exposure_s``: the flight's 10 % (thesis 4.3.1, scatter
+    factor 4 in the damage) pro-rated to the exposure window."""
+    return flight_budget * exposure_s / flight_time_s
+
+
+class PlantBatch:
+    """N plants stepped together; plant i is reset with its own scenario."""
+
+    def __init__(self, n: int, base_params: dict, decision_frames: int, window_frames: int, exposure_s: float,
+                 reward: RewardConfig, parallel: bool):
+        self.n = n
+        self.base_params = dict(base_params)
+        p0 = PlantParameters(self.base_params)
+        self.gp = p0.glob.copy()
+        self.nsub = int(self.gp[L.GP_SUBSTEPS])
+        self.frame_s = float(self.gp[L.GP_FRAME_PERIOD])
+        self.decision_frames = decision_frames
+        self.window_frames = window_frames
+        self.budget = exposure_budget(exposure_s)
+        self.reward_cfg = reward
+        self._advance = K.advance_batch if parallel else K.advance_batch_serial
+        self.x = np.zeros((n, L.N_STATE))
+        self.d = np.zeros((n, L.N_DISC))
+        self.lp = np.zeros((n, 2, L.N_LANE_PARAM))
+        self.kin = np.zeros((n,) + p0.kin.shape)
+        self.fat = np.zeros((n,) + F.kernel_rainflow_states().shape)
+        self.fat_model = F.kernel_damage_models()
+        self.dx = np.zeros((n, L.N_STATE))
+        self.aux = np.zeros((n, L.N_AUX))
+        self.work = np.zeros((n, 6, L.N_STATE))
+        self.out = np.zeros((n, decision_frames, K.N_SIG))
+        self.status = np.zeros(n, dtype=np.int64)
+        self.cmd = np.zeros((n, decision_frames))
+        self.hm = np.zeros((n, decision_frames))
+        self.history = np.zeros((n, window_frames, N_FEATURES))
+        self.damage_now = np.zeros((n, L.N_FATIGUE))
+        self._fat_scratch = np.zeros(self.fat.shape[2])
+        # episode bookkeeping
+        self.scenarios = [None] * n
+        self.cmd_all = [None] * n
+        self.hm_all = [None] * n
+        self.rngs = [None] * n
+        self.frame = np.zeros(n, dtype=np.int64)
+        self.n_frames = np.zeros(n, dtype=np.int64)
+        self.damage_prev = np.zeros(n)
+        self.passivated_at = np.full((n, 2), -1.0)
+        self.detection_time = np.full(n, np.nan)
+
+    # ------------------------------------------------------------------ reset
+    def reset_plant(self, i: int, scenario, rng: np.random.Generator) -> None:
+        values = scenario.parameter_values(self.base_params)
+        p = PlantParameters(values)
+        if not np.array_equal(p.glob, self.gp):
+            raise ValueError("a scenario may only change per-actuator parameters (tolerances); the global "
+                             "parameters must equal the environment's")
+        x, d = p.initial_state()
+        self.x[i], self.d[i], self.lp[i], self.kin[i] = x, d, p.lane, p.kin
+        self.fat[i] = F.kernel_rainflow_states(self.fat.shape[2] - F.STATE_HEADER)
+        omf = scenario.omf_object()
+        if omf is not None:
+            omf.write(self.d[i])
+        self.scenarios[i] = scenario
+        self.n_frames[i] = scenario.n_frames(self.frame_s)
+        self.cmd_all[i] = np.ascontiguousarray(scenario.command_deg(self.frame_s), dtype=np.float64)
+        self.hm_all[i] = np.ascontiguousarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
+        self.rngs[i] = rng
+        self.frame[i] = 0
+        self.damage_prev[i] = 0.0
+        self.damage_now[i] = 0.0
+        self.passivated_at[i] = -1.0
+        self.detection_time[i] = np.nan
+        self.history[i] = 0.0
+        # one computer frame of history before the first decision: the window starts filled with it
+        self._fill_inputs(i, 0)
+        self._run(np.array([i]), frames=1)
+        feat = self._features(i, 1)
+        self.history[i, :] = feat[-1]
+        self.frame[i] = 1
+
+    # ------------------------------------------------------------------ stepping
+    def _fill_inputs(self, i: int, start: int) -> None:
+        n = self.decision_frames
+        c, h = self.cmd_all[i], self.hm_all[i]
+        idx = np.minimum(np.arange(start, start + n), len(c) - 1)
+        self.cmd[i] = c[idx]
+        self.hm[i] = h[idx]
+
+    def _run(self, idx: np.ndarray, frames: int) -> None:
+        if frames == self.decision_frames and idx.size == self.n:
+            self._advance(self.x, self.d, self.lp, self.gp, self.kin, self.fat, self.fat_model, self.cmd, self.hm,
+                          self.dx, self.aux, self.work, self.out, self.nsub, self.status)
+            bad = np.flatnonzero(self.status >= 0)
+        else:  # a subset or a partial window: the same kernel on copies of those rows
+            sl = (idx,)
+            x, d, fat = self.x[sl], self.d[sl], self.fat[sl]
+            out = np.zeros((idx.size, frames, K.N_SIG))
+            status = np.zeros(idx.size, dtype=np.int64)
+            K.advance_batch_serial(x, d, self.lp[sl], self.gp, self.kin[sl], fat, self.fat_model,
+                                   np.ascontiguousarray(self.cmd[sl][:, :frames]),
+                                   np.ascontiguousarray(self.hm[sl][:, :frames]), self.dx[sl], self.aux[sl],
+                                   self.work[sl], out, self.nsub, status)
+            self.x[sl], self.d[sl], self.fat[sl] = x, d, fat
+            self.out[sl, :frames] = out
+            bad = idx[np.flatnonzero(status >= 0)]
+            self.status[sl] = status
+        if bad.size:
+            from .simulate import PlantDivergedError
+            i = int(bad[0])
+            s = int(self.status[i])
+            t = self.d[i, L.D_FRAME] * self.frame_s
+            raise PlantDivergedError(f"plant {i} diverged: state {L.STATE_NAMES[s]!r} = {self.x[i, s]:.6g} became "
+                                     f"non-finite or left its physical range at t = {t:.4f} s (scenario seed "
+                                     f"{getattr(self.scenarios[i], 'seed', None)})")
+
+    def _features(self, i: int, frames: int) -> np.ndarray:
+        """What the computer sees in each recorded frame, with the scenario's sensor noise and quantisation."""
+        rows = self.out[i, :frames]
+        noise = self.scenarios[i].noise
+        rng = self.rngs[i]
+        f = np.empty((frames, N_FEATURES))
+        f[:, 0:2] = noise.apply("lvdt", rows[:, K.SIG_LVDT:K.SIG_LVDT + 2], rng)
+        p = noise.apply("pressure", rows[:, [K.SIG_P1, K.SIG_P1 + 1, K.SIG_P2, K.SIG_P2 + 1]], rng)
+        f[:, 2:4] = p[:, 0:2] - p[:, 2:4]
+        f[:, 4:6] = noise.apply("current", rows[:, K.SIG_DAC:K.SIG_DAC + 2], rng)
+        for lane in range(2):
+            f[:, 7 + lane] = (self.d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] >= 0.0)
+        f[:, 6] = rows[:, K.SIG_COMMAND_DEG]
+        return f
+
+    def observation(self, i: int) -> np.ndarray:
+        return (self.history[i] / FEATURE_SCALE).astype(np.float32).ravel()
+
+    def apply_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Latch the passivations asked for (0 keep, 1 passivate actuator 1, 2 passivate actuator 2);
+        returns, per plant, whether a healthy lane was newly passivated."""
+        false_pass = np.zeros(self.n, dtype=bool)
+        for i, a in enumerate(actions):
+            if a == 0:
+                continue
+            lane = int(a) - 1
+            if self.passivated_at[i, lane] >= 0:
+                continue
+            t = self.frame[i] * self.frame_s
+            self.passivated_at[i, lane] = t
+            self.d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] = t
+            sc = self.scenarios[i]
+            failed_lane = None if sc.omf is None else int(sc.omf["lane"]) - 1
+            onset = math.inf if sc.omf is None else float(sc.omf["onset_s"])
+            if failed_lane == lane and t >= onset:
+                if math.isnan(self.detection_time[i]):
+                    self.detection_time[i] = t
+            else:
+                false_pass[i] = True
+        return false_pass
+
+    def step(self, actions: np.ndarray):
+        """Advance every plant one decision period. Returns (reward, terminated, truncated, infos)."""
+        false_pass = self.apply_actions(actions)
+        for i in range(self.n):
+            self._fill_inputs(i, int(self.frame[i]))
+        self._run(np.arange(self.n), self.decision_frames)
+        F.damage_with_residue(self.fat, self.fat_model, self._fat_scratch, self.damage_now)
+        rewards = np.zeros(self.n)
+        terminated = np.zeros(self.n, dtype=bool)
+        truncated = np.zeros(self.n, dtype=bool)
+        infos = []
+        rc = self.reward_cfg
+        for i in range(self.n):
+            feats = self._features(i, self.decision_frames)
+            w = self.window_frames
+            if self.decision_frames >= w:
+                self.history[i] = feats[-w:]
+            else:
+                self.history[i] = np.concatenate([self.history[i, self.decision_frames:], feats])
+            self.frame[i] += self.decision_frames
+            damages = self.damage_now[i]
+            damage = float(damages.max())
+            used = damage / self.budget
+            d_used = (damage - self.damage_prev[i]) / self.budget
+            self.damage_prev[i] = damage
+            both = bool(np.all(self.passivated_at[i] >= 0))
+            spent = used >= 1.0
+            terms = {"damage": -rc.damage_weight * d_used,
+                     "false_passivation": -rc.false_passivation_penalty * float(false_pass[i]),
+                     "structure": -rc.structure_penalty * float(spent),
+                     "surface_lost": -rc.surface_lost_penalty * float(both)}
+            rewards[i] = sum(terms.values())
+            terminated[i] = spent or both
+            truncated[i] = (not terminated[i]) and self.frame[i] >= self.n_frames[i]
+            infos.append(self.info(i, terms, damages, d_used))
+        return rewards, terminated, truncated, infos
+
+    def info(self, i: int, terms: dict | None = None, damages=None, d_used: float = 0.0) -> dict:
+        sc = self.scenarios[i]
+        t = float(self.frame[i] * self.frame_s)
+        damages = self.damage_now[i] if damages is None else damages
+        damage = float(np.max(damages))
+        omf = sc.omf
+        step_s = self.decision_frames * self.frame_s
+        failed_lane = None if omf is None else int(omf["lane"])
+        passivated = tuple(bool(v >= 0) for v in self.passivated_at[i])
+        correct = None
+        if failed_lane is not None:
+            correct = passivated[failed_lane - 1] and not passivated[2 - failed_lane]
+        return {
+            "time_s": t,
+            "reward_terms": dict(terms or {}),
+            "damage": {"rod_1": float(damages[0]), "lug_1": float(damages[1]), "rod_2": float(damages[2]),
+                       "lug_2": float(damages[3])},
+            "damage_rate_per_s": d_used * self.budget / step_s,
+            "budget_used": damage / self.budget,
+            "budget": self.budget,
+            "omf_active": bool(omf is not None and t >= float(omf["onset_s"])),
+            "omf_onset_s": None if omf is None else float(omf["onset_s"]),
+            "omf_lane": failed_lane,
+            "omf_kind": None if omf is None else omf["kind"],
+            "detection_time_s": None if math.isnan(self.detection_time[i]) else float(self.detection_time[i]),
+            "lanes_passivated": passivated,
+            "correct_isolation": correct,
+            "scenario_seed": getattr(sc, "seed", None),
+        }
