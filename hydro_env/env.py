@@ -127,15 +127,16 @@ class ElevatorOMFEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         scenario = self._scenario(options)
-        self.batch.reset_plant(0, scenario, scenario.noise_rng())
+        self.batch.reset_plant(0, scenario)
         self._last_info = self.batch.info(0)
         return self._obs(0), dict(self._last_info)
 
     def step(self, action):
         a = _check_action(action)
-        rewards, terminated, truncated, infos = self.batch.step(np.array([a]))
-        self._last_info = infos[0]
-        return self._obs(0), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+        rewards, terminated, truncated = self.batch.step(np.array([a]))
+        info = self.batch.info(0)
+        self._last_info = info
+        return self._obs(0), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self):
         if self.render_mode != "rgb_array":

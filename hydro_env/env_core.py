@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import fatigue as F
+from .observe import N_NOISE, observe_batch
 from .params import PlantParameters
 from .plant import kernel as K
 from .plant import layout as L
@@ -23,6 +24,9 @@ FEATURES = ("lvdt_in_1", "lvdt_in_2", "delta_p_psi_1", "delta_p_psi_2", "current
             "surface_cmd_deg", "mode_1", "mode_2")
 FEATURE_SCALE = np.array([2.0, 2.0, 3000.0, 3000.0, 8.0, 8.0, 25.0, 1.0, 1.0])
 N_FEATURES = len(FEATURES)
+
+
+REWARD_TERMS = ("damage", "false_passivation", "structure", "surface_lost")
 
 
 @dataclass(frozen=True)
@@ -77,13 +81,17 @@ class PlantBatch:
         self.cmd = np.zeros((n, decision_frames))
         self.hm = np.zeros((n, decision_frames))
         self.history = np.zeros((n, window_frames, N_FEATURES))
+        self.feats = np.zeros((n, decision_frames, N_FEATURES))
+        self.noise = np.zeros((n, N_NOISE))
+        self.seeds = np.zeros(n, dtype=np.uint64)
+        self.terms = np.zeros((n, 4))
+        self.d_used = np.zeros(n)
         self.damage_now = np.zeros((n, L.N_FATIGUE))
         self._fat_scratch = np.zeros(self.fat.shape[2])
         # episode bookkeeping
         self.scenarios = [None] * n
         self.cmd_all = [None] * n
         self.hm_all = [None] * n
-        self.rngs = [None] * n
         self.frame = np.zeros(n, dtype=np.int64)
         self.n_frames = np.zeros(n, dtype=np.int64)
         self.damage_prev = np.zeros(n)
@@ -91,7 +99,7 @@ class PlantBatch:
         self.detection_time = np.full(n, np.nan)
 
     # ------------------------------------------------------------------ reset
-    def reset_plant(self, i: int, scenario, rng: np.random.Generator) -> None:
+    def reset_plant(self, i: int, scenario) -> None:
         values = scenario.parameter_values(self.base_params)
         p = PlantParameters(values)
         if not np.array_equal(p.glob, self.gp):
@@ -107,7 +115,12 @@ class PlantBatch:
         self.n_frames[i] = scenario.n_frames(self.frame_s)
         self.cmd_all[i] = np.ascontiguousarray(scenario.command_deg(self.frame_s), dtype=np.float64)
         self.hm_all[i] = np.ascontiguousarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
-        self.rngs[i] = rng
+        nz = scenario.noise
+        self.noise[i] = (nz.lvdt_noise_in, nz.lvdt_quantum_in, nz.pressure_noise_psi, nz.pressure_quantum_psi,
+                         nz.current_noise_ma)
+        self.seeds[i] = np.uint64(scenario.seed)
+        self.terms[i] = 0.0
+        self.d_used[i] = 0.0
         self.frame[i] = 0
         self.damage_prev[i] = 0.0
         self.damage_now[i] = 0.0
@@ -117,8 +130,10 @@ class PlantBatch:
         # one computer frame of history before the first decision: the window starts filled with it
         self._fill_inputs(i, 0)
         self._run(np.array([i]), frames=1)
-        feat = self._features(i, 1)
-        self.history[i, :] = feat[-1]
+        feat = np.zeros((1, 1, N_FEATURES))
+        sl = slice(i, i + 1)
+        observe_batch(self.out[sl], self.d[sl], self.noise[sl], self.seeds[sl], np.zeros(1, dtype=np.int64), 1, feat)
+        self.history[i, :] = feat[0, 0]
         self.frame[i] = 1
 
     # ------------------------------------------------------------------ stepping
@@ -156,23 +171,12 @@ class PlantBatch:
                                      f"non-finite or left its physical range at t = {t:.4f} s (scenario seed "
                                      f"{getattr(self.scenarios[i], 'seed', None)})")
 
-    def _features(self, i: int, frames: int) -> np.ndarray:
-        """What the computer sees in each recorded frame, with the scenario's sensor noise and quantisation."""
-        rows = self.out[i, :frames]
-        noise = self.scenarios[i].noise
-        rng = self.rngs[i]
-        f = np.empty((frames, N_FEATURES))
-        f[:, 0:2] = noise.apply("lvdt", rows[:, K.SIG_LVDT:K.SIG_LVDT + 2], rng)
-        p = noise.apply("pressure", rows[:, [K.SIG_P1, K.SIG_P1 + 1, K.SIG_P2, K.SIG_P2 + 1]], rng)
-        f[:, 2:4] = p[:, 0:2] - p[:, 2:4]
-        f[:, 4:6] = noise.apply("current", rows[:, K.SIG_DAC:K.SIG_DAC + 2], rng)
-        for lane in range(2):
-            f[:, 7 + lane] = (self.d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] >= 0.0)
-        f[:, 6] = rows[:, K.SIG_COMMAND_DEG]
-        return f
-
     def observation(self, i: int) -> np.ndarray:
         return (self.history[i] / FEATURE_SCALE).astype(np.float32).ravel()
+
+    def observations(self) -> np.ndarray:
+        """All plants' observations, (n, window_frames * N_FEATURES) float32."""
+        return (self.history / FEATURE_SCALE).astype(np.float32).reshape(self.n, -1)
 
     def apply_actions(self, actions: np.ndarray) -> np.ndarray:
         """Latch the passivations asked for (0 keep, 1 passivate actuator 1, 2 passivate actuator 2);
@@ -198,46 +202,53 @@ class PlantBatch:
         return false_pass
 
     def step(self, actions: np.ndarray):
-        """Advance every plant one decision period. Returns (reward, terminated, truncated, infos)."""
+        """Advance every plant one decision period. Returns (reward, terminated, truncated) arrays;
+        ``info(i)`` / ``info_arrays()`` describe the step afterwards."""
         false_pass = self.apply_actions(actions)
+        m, w = self.decision_frames, self.window_frames
         for i in range(self.n):
             self._fill_inputs(i, int(self.frame[i]))
-        self._run(np.arange(self.n), self.decision_frames)
+        self._run(np.arange(self.n), m)
+        observe_batch(self.out, self.d, self.noise, self.seeds, self.frame, m, self.feats)
+        if m >= w:
+            self.history[:] = self.feats[:, m - w:]
+        else:
+            self.history[:] = np.concatenate([self.history[:, m:], self.feats], axis=1)
+        self.frame += m
         F.damage_with_residue(self.fat, self.fat_model, self._fat_scratch, self.damage_now)
-        rewards = np.zeros(self.n)
-        terminated = np.zeros(self.n, dtype=bool)
-        truncated = np.zeros(self.n, dtype=bool)
-        infos = []
+        damage = self.damage_now.max(axis=1)
+        used = damage / self.budget
+        self.d_used[:] = (damage - self.damage_prev) / self.budget
+        self.damage_prev[:] = damage
+        both = np.all(self.passivated_at >= 0, axis=1)
+        spent = used >= 1.0
         rc = self.reward_cfg
-        for i in range(self.n):
-            feats = self._features(i, self.decision_frames)
-            w = self.window_frames
-            if self.decision_frames >= w:
-                self.history[i] = feats[-w:]
-            else:
-                self.history[i] = np.concatenate([self.history[i, self.decision_frames:], feats])
-            self.frame[i] += self.decision_frames
-            damages = self.damage_now[i]
-            damage = float(damages.max())
-            used = damage / self.budget
-            d_used = (damage - self.damage_prev[i]) / self.budget
-            self.damage_prev[i] = damage
-            both = bool(np.all(self.passivated_at[i] >= 0))
-            spent = used >= 1.0
-            terms = {"damage": -rc.damage_weight * d_used,
-                     "false_passivation": -rc.false_passivation_penalty * float(false_pass[i]),
-                     "structure": -rc.structure_penalty * float(spent),
-                     "surface_lost": -rc.surface_lost_penalty * float(both)}
-            rewards[i] = sum(terms.values())
-            terminated[i] = spent or both
-            truncated[i] = (not terminated[i]) and self.frame[i] >= self.n_frames[i]
-            infos.append(self.info(i, terms, damages, d_used))
-        return rewards, terminated, truncated, infos
+        self.terms[:, 0] = -rc.damage_weight * self.d_used
+        self.terms[:, 1] = -rc.false_passivation_penalty * false_pass
+        self.terms[:, 2] = -rc.structure_penalty * spent
+        self.terms[:, 3] = -rc.surface_lost_penalty * both
+        rewards = self.terms.sum(axis=1)
+        terminated = spent | both
+        truncated = ~terminated & (self.frame >= self.n_frames)
+        return rewards, terminated, truncated
 
-    def info(self, i: int, terms: dict | None = None, damages=None, d_used: float = 0.0) -> dict:
+    def info_arrays(self) -> dict:
+        """The info of every plant as arrays (gymnasium's vector info layout, masks added by the caller)."""
+        t = self.frame * self.frame_s
+        step_s = self.decision_frames * self.frame_s
+        onset = np.array([np.inf if sc.omf is None else float(sc.omf["onset_s"]) for sc in self.scenarios])
+        lane = np.array([0 if sc.omf is None else int(sc.omf["lane"]) for sc in self.scenarios])
+        return {"time_s": t.astype(float), "budget_used": self.damage_now.max(axis=1) / self.budget,
+                "damage_rate_per_s": self.d_used * self.budget / step_s, "damage": self.damage_now.copy(),
+                "omf_active": t >= onset, "omf_lane": lane, "lanes_passivated": self.passivated_at >= 0,
+                "detection_time_s": self.detection_time.copy(), "reward_terms": self.terms.copy()}
+
+    def info(self, i: int) -> dict:
         sc = self.scenarios[i]
         t = float(self.frame[i] * self.frame_s)
-        damages = self.damage_now[i] if damages is None else damages
+        damages = self.damage_now[i]
+        d_used = float(self.d_used[i])
+        terms = dict(zip(REWARD_TERMS, (float(v) for v in self.terms[i])))
         damage = float(np.max(damages))
         omf = sc.omf
         step_s = self.decision_frames * self.frame_s
@@ -248,7 +259,7 @@ class PlantBatch:
             correct = passivated[failed_lane - 1] and not passivated[2 - failed_lane]
         return {
             "time_s": t,
-            "reward_terms": dict(terms or {}),
+            "reward_terms": terms,
             "damage": {"rod_1": float(damages[0]), "lug_1": float(damages[1]), "rod_2": float(damages[2]),
                        "lug_2": float(damages[3])},
             "damage_rate_per_s": d_used * self.budget / step_s,

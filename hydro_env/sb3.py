@@ -25,7 +25,7 @@ class SB3VecEnv(VecEnv):
     def reset(self):
         obs, _infos = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's random stream
-        self.reset_infos = [dict(i) for i in _infos["episode_info"]]
+        self.reset_infos = [self.venv.batch.info(i) for i in range(self.num_envs)]
         return obs
 
     def step_async(self, actions):
@@ -35,8 +35,9 @@ class SB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
         out = []
+        final = self.venv.last_final_infos
         for i in range(self.num_envs):
-            info = dict(infos["episode_info"][i] if not dones[i] else infos["final_info"]["episode_info"][i])
+            info = final[i] if dones[i] else self.venv.batch.info(i)
             if dones[i]:
                 info["terminal_observation"] = infos["final_obs"][i]
                 info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])

@@ -12,9 +12,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import ElevatorOMFEnv, _check_action
-
-INFO_KEYS = ("time_s", "budget_used", "damage_rate_per_s", "omf_active")
+from .env import OBS_LIMIT, ElevatorOMFEnv, _check_action
 
 
 class ElevatorOMFVectorEnv(VectorEnv):
@@ -51,7 +49,7 @@ class ElevatorOMFVectorEnv(VectorEnv):
         if scenario is None:
             # the same draw as ElevatorOMFEnv.reset: gymnasium seeds np_random with np.random.default_rng-compatible PCG64
             scenario = self._env.generator.sample(int(self._rngs[i].integers(0, 2 ** 31 - 1)))
-        self.batch.reset_plant(i, scenario, scenario.noise_rng())
+        self.batch.reset_plant(i, scenario)
         self._steps[i] = 0
 
     def reset(self, *, seed=None, options=None):
@@ -74,41 +72,45 @@ class ElevatorOMFVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             sc = None if scenarios[i] is None else _scenario_from_option(scenarios[i])
             self._reset_one(i, seeds[i], sc)
-        return self._obs(), self._infos([self.batch.info(i) for i in range(self.num_envs)])
+        return self._obs(), self._infos()
 
     def step(self, actions):
         a = np.asarray(actions)
         if a.shape != (self.num_envs,):
             raise ValueError(f"actions must have shape ({self.num_envs},), got {a.shape}")
-        acts = np.array([_check_action(v) for v in a])
-        rewards, terminated, truncated, infos = self.batch.step(acts)
+        if not np.issubdtype(a.dtype, np.integer) or np.any((a < 0) | (a > 2)):
+            acts = np.array([_check_action(v) for v in a])  # raises with the allowed values
+        else:
+            acts = a.astype(np.int64)
+        rewards, terminated, truncated = self.batch.step(acts)
         self._steps += 1
         if self.max_episode_steps is not None:
             truncated |= (~terminated) & (self._steps >= self.max_episode_steps)
         obs = self._obs()
         done = terminated | truncated
-        out_infos = self._infos(infos)
+        out_infos = self._infos()
         if done.any():
             final_obs = np.zeros_like(obs)
             final_obs[done] = obs[done]
             out_infos["final_obs"] = final_obs
             out_infos["_final_obs"] = done.copy()
-            out_infos["final_info"] = self._infos(infos)
+            out_infos["final_info"] = self._infos()
             out_infos["_final_info"] = done.copy()
+            self.last_final_infos = {int(i): self.batch.info(int(i)) for i in np.flatnonzero(done)}
             for i in np.flatnonzero(done):
                 self._reset_one(int(i))
             obs = self._obs()
+        else:
+            self.last_final_infos = {}
         return obs, rewards.astype(np.float64), terminated, truncated, out_infos
 
     def _obs(self):
-        return np.stack([self._env._obs(i) for i in range(self.num_envs)])
+        return np.clip(self.batch.observations(), -OBS_LIMIT, OBS_LIMIT)
 
-    def _infos(self, infos: list[dict]) -> dict:
-        out = {}
-        for k in INFO_KEYS:
-            out[k] = np.array([inf[k] for inf in infos])
+    def _infos(self) -> dict:
+        out = self.batch.info_arrays()
+        for k in list(out):
             out[f"_{k}"] = np.ones(self.num_envs, dtype=bool)
-        out["episode_info"] = infos  # the per-env dicts, reward terms and damages included
         return out
 
     def render(self):
