@@ -13,6 +13,13 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: str, dpi: int = 110) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _thesis(records, rid):
     for r in records:
         if r["id"] == rid:
@@ -35,10 +42,7 @@ def _step_figure(plt, traces, key, title, command, marks, path):
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def validation_plots(traces, records, outdir: str) -> list[str]:
@@ -71,11 +75,7 @@ def validation_plots(traces, records, outdir: str) -> list[str]:
     ax.set_title("Fig 4-10: structure loads, step with force-fight (calibrated)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(outdir, "fig_4_10_ff_loads.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, os.path.join(outdir, "fig_4_10_ff_loads.png"), 110))
     # Fig 4-11: closed-loop frequency response
     fr = traces["fr"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -99,11 +99,7 @@ def validation_plots(traces, records, outdir: str) -> list[str]:
     a1.set_title("Fig 4-11: surface / command, 0.5 deg sine, no backlash, no load")
     for a in (a1, a2):
         a.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    path = os.path.join(outdir, "fig_4_11_frequency_response.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, os.path.join(outdir, "fig_4_11_frequency_response.png"), 110))
     # Fig 4-14 and 4-15: block rigs
     for key, fname, title, ylabel, mark, rid in (
             ("ehsv", "fig_4_14_ehsv.png", "Fig 4-14: EHSV spool position / current (+-1 mA)", "|xv / i| (in/mA)",
@@ -125,11 +121,7 @@ def validation_plots(traces, records, outdir: str) -> list[str]:
         ax.set_ylabel(ylabel)
         ax.set_title(title)
         ax.grid(alpha=0.3, which="both")
-        fig.tight_layout()
-        path = os.path.join(outdir, fname)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(plt, fig, os.path.join(outdir, fname), 110))
     return files
 
 
@@ -158,11 +150,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
         ax.set_title(f"Fig {fig_loads.replace('_', '-')}: structure loads, electrical OMF at {f:g} Hz (steady state)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = os.path.join(outdir, f"fig_{fig_loads}_omf_loads_{f:g}hz.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(plt, fig, os.path.join(outdir, f"fig_{fig_loads}_omf_loads_{f:g}hz.png"), 110))
         fig, ax = plt.subplots(figsize=(7, 4.2))
         ax.plot(t[span], r["surface_deg"][span])
         if fs_t:
@@ -173,11 +161,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
         ax.set_ylabel("surface angle (deg)")
         ax.set_title(f"Fig {fig_surf.replace('_', '-')}: surface travel, electrical OMF at {f:g} Hz")
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        path = os.path.join(outdir, f"fig_{fig_surf}_omf_surface_{f:g}hz.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(plt, fig, os.path.join(outdir, f"fig_{fig_surf}_omf_surface_{f:g}hz.png"), 110))
     # Fig 4-23: ram 1 at 100 Hz against the backlash
     r = traces["omf_trace_100"]
     t = r["time_s"]
@@ -191,11 +175,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
     ax.set_ylabel("ram 1 position (1e-3 in)")
     ax.set_title("Fig 4-23: ram of the failed actuator, electrical OMF at 100 Hz")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = os.path.join(outdir, "fig_4_23_omf_ram_100hz.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, os.path.join(outdir, "fig_4_23_omf_ram_100hz.png"), 110))
     # Figs 4-24..4-26: the sweep
     sweep, rows = traces["omf_sweep_calibrated"]
     f = np.array([s["freq_hz"] for s in sweep])
@@ -211,11 +191,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
         ax.set_title(f"Fig {fig_id.replace('_', '-')}: load on {label}, square-wave electrical OMF")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = os.path.join(outdir, f"fig_{fig_id}_sweep_{key}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(plt, fig, os.path.join(outdir, f"fig_{fig_id}_sweep_{key}.png"), 110))
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.semilogx(f, [s["surface_travel_deg"] for s in sweep])
     ax.plot([1.0], [2.8], "k*", label="thesis 2.8 deg at 1 Hz")
@@ -224,11 +200,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
     ax.set_title("Fig 4-26: surface travel, square-wave electrical OMF")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(outdir, "fig_4_26_sweep_surface.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path)
+    files.append(_save(plt, fig, os.path.join(outdir, "fig_4_26_sweep_surface.png"), 110))
     rod_allow, lug_allow = allowable_stresses(f)
     for fig_id, key, allow, ratio_key, thesis_txt in (
             ("4_28", "rod_stress_ksi", rod_allow, "_rod_ratio", "thesis: below the allowable everywhere"),
@@ -250,11 +222,7 @@ def omf_plots(traces, records, outdir: str) -> list[str]:
         ax.set_title(f"Fig {fig_id.replace('_', '-')}: {name}", fontsize=10)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = os.path.join(outdir, f"fig_{fig_id}_stress_{key.split('_')[0]}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
+        files.append(_save(plt, fig, os.path.join(outdir, f"fig_{fig_id}_stress_{key.split('_')[0]}.png"), 110))
     return files
 
 
@@ -289,8 +257,4 @@ def damped_force_velocity(params, outdir: str) -> str:
     ax.set_title(f"Damped mode: orifice {g['damping_orifice_area_in2']} in2 (+ internal leakage)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(outdir, "fig_damped_force_velocity.png")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path, list(zip(v_meas, f_meas))
+    return _save(plt, fig, os.path.join(outdir, "fig_damped_force_velocity.png"), 100), list(zip(v_meas, f_meas))
