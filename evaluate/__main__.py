@@ -19,6 +19,15 @@ def build_parser():
     dm.add_argument("--out", metavar="DIR", default="docs/figures", help="where the figures go")
     dm.add_argument("--json", metavar="FILE")
     dm.add_argument("--jobs", type=int, default=None)
+    bm = sub.add_parser("benchmark", help="score monitors / policies on a fixed scenario suite")
+    bm.add_argument("--suite", default="dev", help="smoke | dev | test | sweep")
+    bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated")
+    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors")
+    bm.add_argument("--json", metavar="FILE")
+    bm.add_argument("--csv", metavar="FILE")
+    bm.add_argument("--plots", metavar="DIR")
+    bm.add_argument("--jobs", type=int, default=None)
+    bm.add_argument("--n", type=int, default=None, help="number of scenarios (smoke/dev/test); default the suite's")
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -40,6 +49,9 @@ def main(argv=None):
         from .damage_map import main as dmain
         dmain(args.out, args.json, args.jobs)
         return 0
+    if args.command == "benchmark":
+        from .benchmark import main as bmmain
+        return bmmain(args.suite, args.monitors, args.policy, args.json, args.csv, args.plots, args.jobs, args.n)
     if args.command == "bench":
         from .bench import main as bmain
         return bmain(args.json, args.seconds)

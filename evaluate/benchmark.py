@@ -1,0 +1,351 @@
+"""Monitor / policy benchmark on fixed scenario suites (``python -m evaluate benchmark``).
+
+Suites are fixed lists of seeded scenarios (hydro_env.scenarios), identical on every machine (their
+hash is printed and stored). Every monitor flies every scenario in ``HydroOMF/ElevatorOMF-v0``;
+a "keep" reference run (never passivate) tells which OMFs are damaging (they spend the exposure
+budget if left alone). Metrics: docs/benchmark.md.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from hydro_env.scenarios import Scenario, ScenarioGenerator
+
+SUITES = ("smoke", "dev", "test", "sweep")
+SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
+
+
+# ------------------------------------------------------------------ suites
+def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
+    """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 300), test
+    (held-out seeds of the same generator, 300), sweep (frequency x amplitude grid per OMF type)."""
+    if name == "smoke":
+        return ScenarioGenerator(**SMOKE_GENERATOR).suite("smoke", n or 12)
+    if name == "dev":
+        return ScenarioGenerator().suite("dev", n or 300)
+    if name == "test":
+        return ScenarioGenerator().suite("test", n or 300)
+    if name == "sweep":
+        return sweep_scenarios()
+    raise ValueError(f"unknown suite {name!r}; allowed: {list(SUITES)}")
+
+
+SWEEP_FREQS_HZ = (0.3, 1.0, 3.0, 10.0, 30.0, 55.0, 80.0)
+SWEEP_AMPLITUDES = {"electrical_solid": (100.0,), "electrical_liquid": (1.0, 4.0, 8.0),
+                    "lvdt_solid": (0.01, 0.05, 0.2), "lvdt_liquid": (0.01, 0.05, 0.2)}
+
+
+def sweep_scenarios() -> list[Scenario]:
+    """A frequency x amplitude grid per OMF type on lane 1 (onset 2 s, 10 s flights, command hold 0,
+    default noise, no tolerances), plus one spring rupture: the thesis's sweep, for monitors."""
+    out = []
+    k = 0
+    for kind, amps in SWEEP_AMPLITUDES.items():
+        for amp in amps:
+            for f in SWEEP_FREQS_HZ:
+                out.append(Scenario.from_dict({"seed": 10_000 + k, "duration_s": 10.0, "omf": {
+                    "kind": kind, "lane": 1, "onset_s": 2.0, "frequency_hz": f, "amplitude": amp,
+                    "waveform": "square" if kind == "electrical_solid" else "sine", "phase_rad": 0.0}}))
+                k += 1
+    out.append(Scenario.from_dict({"seed": 10_000 + k, "duration_s": 10.0, "omf": {
+        "kind": "spring_rupture", "lane": 1, "onset_s": 2.0, "frequency_hz": 1.0, "amplitude": 0.0,
+        "waveform": "square", "phase_rad": 0.0}}))
+    return out
+
+
+def suite_hash(scenarios: list[Scenario]) -> str:
+    h = hashlib.sha256()
+    for s in scenarios:
+        h.update(s.to_json().encode())
+    return h.hexdigest()[:16]
+
+
+# ------------------------------------------------------------------ monitors by name
+def builtin_monitors() -> dict:
+    import monitors
+    return dict(getattr(monitors, "BUILTIN", {}))
+
+
+def make_monitor(spec: str):
+    """A monitor from its built-in name, ``module:Class`` or ``policy:FILE`` (a saved SB3 policy)."""
+    if spec == "keep":
+        from monitors.base import KeepMonitor
+        return KeepMonitor()
+    if spec.startswith("policy:"):
+        from .policy import PolicyMonitor
+        return PolicyMonitor(spec[len("policy:"):])
+    if ":" in spec:
+        mod, _, cls = spec.partition(":")
+        try:
+            obj = getattr(importlib.import_module(mod), cls)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"cannot load monitor {spec!r}: {exc}") from exc
+        m = obj()
+    else:
+        table = builtin_monitors()
+        if spec not in table:
+            raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
+        m = table[spec]()
+    for attr in ("name", "reset", "act"):
+        if not hasattr(m, attr):
+            raise ValueError(f"monitor {spec!r} has no {attr!r}: a monitor needs name, reset(seed) and act(obs)")
+    return m
+
+
+def monitor_specs(arg: str) -> list[str]:
+    if arg == "all":
+        return sorted(builtin_monitors())
+    specs = [s.strip() for s in arg.split(",") if s.strip()]
+    if not specs:
+        raise ValueError("--monitors needs 'all', a name or module:Class (comma-separated)")
+    return specs
+
+
+# ------------------------------------------------------------------ flying
+def fly(monitor, scenario: Scenario, env=None) -> dict:
+    """One flight of ``scenario`` under ``monitor``; the outcome as a flat dict."""
+    from hydro_env.env import ElevatorOMFEnv
+    env = env or ElevatorOMFEnv()
+    obs, info = env.reset(options={"scenario": scenario})
+    monitor.reset(scenario.seed)
+    while True:
+        obs, _r, term, trunc, info = env.step(int(monitor.act(obs)))
+        if term or trunc:
+            break
+    first_pass = [None if t < 0 else float(t) for t in env.batch.passivated_at[0]]  # latched command times
+    omf = scenario.omf
+    onset = None if omf is None else float(omf["onset_s"])
+    lane = None if omf is None else int(omf["lane"])
+    passivated = [p is not None for p in first_pass]
+    if omf is None:
+        detected = wrong = early = False
+        false_pass = any(passivated)
+    else:
+        t_failed = first_pass[lane - 1]
+        detected = t_failed is not None and t_failed >= onset
+        early = t_failed is not None and t_failed < onset
+        wrong = passivated[2 - lane]
+        false_pass = False
+    return {
+        "seed": scenario.seed, "kind": None if omf is None else omf["kind"], "lane": lane, "onset_s": onset,
+        "frequency_hz": None if omf is None else float(omf["frequency_hz"]),
+        "amplitude": None if omf is None else float(omf["amplitude"]),
+        "flight_s": info["time_s"], "budget_used": float(info["budget_used"]),
+        "passivated_1": passivated[0], "passivated_2": passivated[1],
+        "detected": bool(detected), "detection_time_s": first_pass[lane - 1] if detected else None,
+        "wrong_lane": bool(wrong), "false_passivation": bool(false_pass), "early_passivation": bool(early),
+        "structure_spent": bool(info["budget_used"] >= 1.0),
+    }
+
+
+def _worker(args):
+    specs, scen_dicts = args
+    from hydro_env.env import ElevatorOMFEnv
+    env = ElevatorOMFEnv()
+    mons = {s: make_monitor(s) for s in specs}
+    out = []
+    for d in scen_dicts:
+        sc = Scenario.from_dict(d)
+        for s, m in mons.items():
+            r = fly(m, sc, env)
+            r["monitor"] = s
+            out.append(r)
+    return out
+
+
+def run_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = None, progress: bool = True) -> list[dict]:
+    """Every monitor (and the keep reference) on every scenario, across the cores."""
+    specs = ["keep"] + [s for s in specs if s != "keep"]
+    for s in specs:  # fail fast, in this process, on a bad name
+        make_monitor(s)
+    jobs = jobs or os.cpu_count() or 1
+    chunks = [[sc.to_dict() for sc in scenarios[i::max(1, 4 * jobs)]] for i in range(max(1, 4 * jobs))]
+    chunks = [c for c in chunks if c]
+    t0 = time.perf_counter()
+    results = []
+    if jobs > 1 and len(chunks) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            for k, r in enumerate(ex.map(_worker, [(specs, c) for c in chunks])):
+                results += r
+                if progress:
+                    _bar(k + 1, len(chunks), t0)
+    else:
+        for k, c in enumerate(chunks):
+            results += _worker((specs, c))
+            if progress:
+                _bar(k + 1, len(chunks), t0)
+    if progress:
+        sys.stderr.write("\n")
+    keep = {r["seed"]: r for r in results if r["monitor"] == "keep"}
+    for r in results:
+        r["damaging"] = bool(r["kind"] is not None and keep[r["seed"]]["structure_spent"])
+    return results
+
+
+def _bar(done, total, t0):
+    k = int(30 * done / total)
+    sys.stderr.write(f"\rbenchmark [{'#' * k}{'.' * (30 - k)}] {done}/{total} {time.perf_counter() - t0:5.1f} s")
+    sys.stderr.flush()
+
+
+# ------------------------------------------------------------------ metrics
+def _pct(values, q):
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+def metrics(outcomes: list[dict]) -> dict:
+    """Leaderboard metrics of one monitor's outcomes (docs/benchmark.md)."""
+    omf = [o for o in outcomes if o["kind"] is not None]
+    healthy = [o for o in outcomes if o["kind"] is None]
+    damaging = [o for o in omf if o["damaging"]]
+    caught = [o for o in damaging if o["detected"] and not o["structure_spent"] and not o["wrong_lane"]]
+    det = [o for o in omf if o["detected"]]
+    lat_s = [o["detection_time_s"] - o["onset_s"] for o in det]
+    lat_periods = [(o["detection_time_s"] - o["onset_s"]) * o["frequency_hz"] for o in det]
+    hours = sum(o["flight_s"] for o in healthy) / 3600.0
+    fp = sum(o["false_passivation"] for o in healthy)
+    budget = [o["budget_used"] for o in omf]
+    per_flight = []
+    for o in outcomes:
+        if o["kind"] is None:
+            per_flight.append(0.0 if (o["passivated_1"] or o["passivated_2"]) else 1.0)
+        elif o["wrong_lane"] or o["early_passivation"]:
+            per_flight.append(0.0)
+        else:
+            per_flight.append(1.0 - min(o["budget_used"], 1.0))
+    return {
+        "damaging_detected": len(caught), "damaging_total": len(damaging),
+        "omf_detected": len(det), "omf_total": len(omf),
+        "false_passivations": int(fp), "healthy_flights": len(healthy),
+        "false_passivations_per_flight_hour": fp / hours if hours > 0 else math.nan,
+        "early_passivations": int(sum(o["early_passivation"] for o in omf)),
+        "wrong_lane": int(sum(o["wrong_lane"] for o in omf)),
+        "latency_ms_median": 1e3 * _pct(lat_s, 50), "latency_ms_p95": 1e3 * _pct(lat_s, 95),
+        "latency_periods_median": _pct(lat_periods, 50), "latency_periods_p95": _pct(lat_periods, 95),
+        "budget_used_median": _pct(budget, 50), "budget_used_p95": _pct(budget, 95),
+        "budget_used_max": float(max(budget)) if budget else math.nan,
+        "score": float(np.mean(per_flight)) if per_flight else math.nan,
+    }
+
+
+def leaderboard(outcomes: list[dict]) -> list[dict]:
+    rows = []
+    for m in dict.fromkeys(o["monitor"] for o in outcomes):
+        row = {"monitor": m, **metrics([o for o in outcomes if o["monitor"] == m])}
+        rows.append(row)
+    return sorted(rows, key=lambda r: -r["score"])
+
+
+def format_leaderboard(rows: list[dict]) -> str:
+    head = (f"{'monitor':<16} {'score':>6} {'damaging':>9} {'all OMF':>8} {'false/h':>8} {'wrong':>5} "
+            f"{'lat ms':>7} {'lat per':>7} {'budget max':>10}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(f"{r['monitor']:<16} {r['score']:6.3f} {r['damaging_detected']:>4}/{r['damaging_total']:<4} "
+                     f"{r['omf_detected']:>3}/{r['omf_total']:<4} {r['false_passivations_per_flight_hour']:8.2f} "
+                     f"{r['wrong_lane']:>5} {r['latency_ms_median']:7.0f} {r['latency_periods_median']:7.2f} "
+                     f"{r['budget_used_max']:10.3f}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ figures
+def benchmark_plots(outcomes: list[dict], outdir: str) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    os.makedirs(outdir, exist_ok=True)
+    files = []
+    mons = [m for m in dict.fromkeys(o["monitor"] for o in outcomes) if m != "keep"]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    for k, m in enumerate(mons):
+        det = [o for o in outcomes if o["monitor"] == m and o["detected"]]
+        a1.loglog([o["frequency_hz"] for o in det], [max(o["detection_time_s"] - o["onset_s"], 1e-3) * 1e3 for o in det],
+                  "o", ms=3, label=m, color=f"C{k}")
+        omf = [o for o in outcomes if o["monitor"] == m and o["kind"] is not None]
+        a2.semilogx([o["frequency_hz"] for o in omf], [o["budget_used"] for o in omf], "o", ms=3, label=m, color=f"C{k}")
+    keep = [o for o in outcomes if o["monitor"] == "keep" and o["kind"] is not None]
+    a2.semilogx([o["frequency_hz"] for o in keep], [o["budget_used"] for o in keep], "x", ms=3, color="0.6",
+                label="left alone")
+    f = np.logspace(-1, 2, 50)
+    a1.loglog(f, 3e3 / f, "k--", lw=1, label="3 periods")
+    a1.set_xlabel("OMF frequency (Hz)")
+    a1.set_ylabel("detection latency (ms)")
+    a1.grid(alpha=0.3, which="both")
+    a1.legend(fontsize=7)
+    a2.axhline(1.0, color="k", ls="--", lw=1, label="allowable (budget)")
+    a2.set_xlabel("OMF frequency (Hz)")
+    a2.set_ylabel("fatigue budget used")
+    a2.set_yscale("symlog", linthresh=1e-3)
+    a2.grid(alpha=0.3, which="both")
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    path = os.path.join(outdir, "latency_and_budget_vs_frequency.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    files.append(path)
+    grid = [o for o in outcomes if o["kind"] is not None and o["monitor"] != "keep"]
+    kinds = sorted({o["kind"] for o in grid if o["kind"] != "spring_rupture"})
+    if grid and kinds:
+        fig, axes = plt.subplots(len(mons), len(kinds), figsize=(3 * len(kinds), 2.4 * len(mons)), squeeze=False)
+        for i, m in enumerate(mons):
+            for j, kd in enumerate(kinds):
+                ax = axes[i][j]
+                pts = [o for o in grid if o["monitor"] == m and o["kind"] == kd]
+                for o in pts:
+                    ok = o["detected"] and not o["wrong_lane"]
+                    dmg = next(k for k in outcomes if k["monitor"] == "keep" and k["seed"] == o["seed"])["structure_spent"]
+                    ax.scatter(o["frequency_hz"], o["amplitude"], marker="o" if dmg else "s", s=18,
+                               c="C2" if ok else ("C3" if dmg else "0.7"))
+                ax.set_xscale("log")
+                ax.set_yscale("log")
+                ax.set_title(f"{m}: {kd}", fontsize=7)
+                ax.tick_params(labelsize=6)
+        fig.suptitle("detection map (green detected, red missed damaging, grey missed harmless; circles damaging)",
+                     fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(outdir, "detection_map.png")
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        files.append(path)
+    return files
+
+
+# ------------------------------------------------------------------ entry point
+def main(suite: str = "dev", monitors: str = "all", policy: str | None = None, json_path: str | None = None,
+         csv_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None, n: int | None = None) -> int:
+    scenarios = suite_scenarios(suite, n)
+    specs = monitor_specs(monitors)
+    if policy:
+        specs.append(f"policy:{policy}")
+    digest = suite_hash(scenarios)
+    print(f"suite {suite!r}: {len(scenarios)} scenarios, hash {digest}; monitors: {specs}")
+    t0 = time.perf_counter()
+    outcomes = run_suite(scenarios, specs, jobs=jobs, progress=sys.stderr.isatty())
+    rows = [r for r in leaderboard(outcomes) if r["monitor"] != "keep" or monitors == "keep"]
+    print(format_leaderboard(rows))
+    print(f"benchmark computed in {time.perf_counter() - t0:.1f} s")
+    result = {"suite": suite, "suite_hash": digest, "n_scenarios": len(scenarios), "results": rows}
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(result, fh, indent=2)
+        print(f"wrote {json_path}")
+    if csv_path:
+        with open(csv_path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        print(f"wrote {csv_path}")
+    if plots_dir:
+        files = benchmark_plots(outcomes, plots_dir)
+        print(f"wrote {len(files)} figures to {plots_dir}")
+    return 0

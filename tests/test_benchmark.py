@@ -1,0 +1,84 @@
+"""Benchmark harness: suites are fixed, metrics are right on hand-built outcomes, smoke runs end to end."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from evaluate import benchmark as B
+
+
+def _o(**kw):
+    base = {"seed": 0, "kind": None, "lane": None, "onset_s": None, "frequency_hz": None, "amplitude": None,
+            "flight_s": 10.0, "budget_used": 0.0, "passivated_1": False, "passivated_2": False, "detected": False,
+            "detection_time_s": None, "wrong_lane": False, "false_passivation": False, "early_passivation": False,
+            "structure_spent": False, "damaging": False, "monitor": "m"}
+    base.update(kw)
+    return base
+
+
+def test_metrics_on_hand_built_outcomes():
+    outs = [
+        _o(),  # healthy, silent
+        _o(seed=1, passivated_2=True, false_passivation=True),  # healthy, false passivation
+        _o(seed=2, kind="electrical_solid", lane=1, onset_s=2.0, frequency_hz=2.0, damaging=True, detected=True,
+           detection_time_s=2.5, passivated_1=True, budget_used=0.4),  # caught in 1 period
+        _o(seed=3, kind="electrical_solid", lane=2, onset_s=1.0, frequency_hz=10.0, damaging=True,
+           budget_used=1.0, structure_spent=True),  # missed damaging
+        _o(seed=4, kind="lvdt_liquid", lane=1, onset_s=1.0, frequency_hz=50.0, detected=True,
+           detection_time_s=1.1, passivated_1=True, passivated_2=True, wrong_lane=True, budget_used=0.01),
+    ]
+    m = B.metrics(outs)
+    assert (m["damaging_detected"], m["damaging_total"]) == (1, 2)
+    assert (m["omf_detected"], m["omf_total"]) == (2, 3)
+    assert (m["false_passivations"], m["healthy_flights"]) == (1, 2)
+    assert m["false_passivations_per_flight_hour"] == pytest.approx(1 / (20.0 / 3600.0))
+    assert m["wrong_lane"] == 1
+    assert m["latency_ms_median"] == pytest.approx(300.0)  # median of 500 ms and 100 ms
+    assert m["latency_periods_median"] == pytest.approx(3.0)  # median of 1 and 5 periods
+    assert m["budget_used_max"] == 1.0
+    # per flight: 1, 0, 0.6, 0, 0 (wrong lane)
+    assert m["score"] == pytest.approx((1 + 0 + 0.6 + 0 + 0) / 5)
+
+
+def test_suites_are_fixed():
+    a = B.suite_scenarios("smoke")
+    b = B.suite_scenarios("smoke")
+    assert B.suite_hash(a) == B.suite_hash(b)
+    assert B.suite_hash(a) == "b8292ca24486e96b"  # pinned: a changed generator changes every suite
+    dev = B.suite_scenarios("dev", 20)
+    test = B.suite_scenarios("test", 20)
+    assert not {s.seed for s in dev} & {s.seed for s in test}  # held-out seeds
+    sweep = B.suite_scenarios("sweep")
+    assert len(sweep) == 7 * (1 + 3 + 3 + 3) + 1
+    with pytest.raises(ValueError, match="unknown suite"):
+        B.suite_scenarios("train")
+
+
+def test_bad_monitor_names():
+    with pytest.raises(ValueError, match="unknown monitor"):
+        B.make_monitor("no_such_monitor")
+    with pytest.raises(ValueError, match="cannot load monitor"):
+        B.make_monitor("no_such_module:Thing")
+
+
+def test_keep_reference_marks_damaging_omfs():
+    sweep = B.suite_scenarios("sweep")
+    pick = [s for s in sweep if s.omf["kind"] == "electrical_solid" and s.omf["frequency_hz"] in (1.0, 30.0)]
+    out = B.run_suite(pick, ["keep"], jobs=1, progress=False)
+    by_f = {o["frequency_hz"]: o for o in out}
+    assert by_f[1.0]["damaging"] and not by_f[30.0]["damaging"]  # thesis: 0.3 .. 13 Hz band, not 30 Hz
+
+
+def test_smoke_benchmark_with_a_user_monitor(tmp_path):
+    out = tmp_path / "r.json"
+    cmd = [sys.executable, "-m", "evaluate", "benchmark", "--suite", "smoke", "--monitors",
+           "monitors.example:DeltaPOscillationMonitor", "--json", str(out), "--jobs", "2"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    res = json.load(open(out))
+    assert res["suite"] == "smoke" and res["n_scenarios"] == 12
+    row = res["results"][0]
+    for key in ("monitor", "damaging_detected", "damaging_total", "false_passivations", "healthy_flights",
+                "wrong_lane", "latency_periods_median", "latency_ms_median", "budget_used_max", "score"):
+        assert key in row
+    assert row["healthy_flights"] >= 1 and 0.0 <= row["score"] <= 1.0
