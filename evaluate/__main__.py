@@ -1,4 +1,8 @@
-"""Command line: ``python -m evaluate [validate|bench] ...`` (``python -m evaluate`` alone = validate)."""
+"""Command line: ``python -m evaluate [validate|benchmark|bench|calibrate|convergence|damage-map] ...``.
+
+``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
+all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
+"""
 import argparse
 import sys
 
@@ -34,9 +38,32 @@ def build_parser():
     return ap
 
 
+def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
+    """The main job: validation rows and figures, then the benchmark of every built-in monitor."""
+    import os
+    import time
+
+    from .benchmark import main as bmmain
+    from .validate import main as vmain
+    t0 = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs)
+    bmmain(suite, "all", None, os.path.join(out_dir, "results.json"), os.path.join(out_dir, "results.csv"),
+           os.path.join(out_dir, "figures", "benchmark"), jobs)
+    print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("--out", "--jobs"):
+        ap = argparse.ArgumentParser(prog="python -m evaluate")
+        ap.add_argument("--out", default="report")
+        ap.add_argument("--jobs", type=int, default=None)
+        a = ap.parse_args(argv)
+        return report(a.out, a.jobs)
     args = build_parser().parse_args(argv)
-    if args.command in (None, "validate"):
+    if args.command == "validate":
         from .validate import main as vmain
         return vmain(getattr(args, "json", None), getattr(args, "plots", None), getattr(args, "jobs", None))
     if args.command == "calibrate":

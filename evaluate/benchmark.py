@@ -27,14 +27,14 @@ SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
 
 # ------------------------------------------------------------------ suites
 def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
-    """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 300), test
-    (held-out seeds of the same generator, 300), sweep (frequency x amplitude grid per OMF type)."""
+    """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 200), test
+    (held-out seeds of the same generator, 200), sweep (frequency x amplitude grid per OMF type)."""
     if name == "smoke":
         return ScenarioGenerator(**SMOKE_GENERATOR).suite("smoke", n or 12)
     if name == "dev":
-        return ScenarioGenerator().suite("dev", n or 300)
+        return ScenarioGenerator().suite("dev", n or 200)
     if name == "test":
-        return ScenarioGenerator().suite("test", n or 300)
+        return ScenarioGenerator().suite("test", n or 200)
     if name == "sweep":
         return sweep_scenarios()
     raise ValueError(f"unknown suite {name!r}; allowed: {list(SUITES)}")

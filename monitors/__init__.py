@@ -1,3 +1,14 @@
-"""Rule-based OMF monitors (analytical-redundancy residual, amplitude per frequency band, force-fight,
-spectral). Not implemented yet: they come with the monitor/benchmark issue, on top of the
-Gymnasium environments. Importing this package today gives nothing to run."""
+"""Rule-based OMF monitors (docs/monitors.md): analytical-redundancy residual + oscillation counter
+(Goupil 2010/2011, Lavigne et al. 2011), amplitude per frequency band with exceedance counters
+(Boeing US 2009/0048689 A1, US 9,213,323), force fight from the pressures, and a sliding-DFT bank.
+Each satisfies :class:`monitors.base.Monitor`; ``BUILTIN`` maps their names to their classes."""
+from .band_amplitude import BandAmplitudeMonitor
+from .base import KeepMonitor, Monitor
+from .force_fight import ForceFightMonitor
+from .residual import ResidualMonitor
+from .spectral import SpectralMonitor
+
+BUILTIN = {cls.name: cls for cls in (ResidualMonitor, BandAmplitudeMonitor, ForceFightMonitor, SpectralMonitor)}
+
+__all__ = ["BUILTIN", "BandAmplitudeMonitor", "ForceFightMonitor", "KeepMonitor", "Monitor", "ResidualMonitor",
+           "SpectralMonitor"]
