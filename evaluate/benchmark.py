@@ -211,7 +211,9 @@ def metrics(outcomes: list[dict]) -> dict:
     caught = [o for o in damaging if o["detected"] and not o["structure_spent"] and not o["wrong_lane"]]
     det = [o for o in omf if o["detected"]]
     lat_s = [o["detection_time_s"] - o["onset_s"] for o in det]
-    lat_periods = [(o["detection_time_s"] - o["onset_s"]) * o["frequency_hz"] for o in det]
+    # a spring rupture self-excites at its own frequency: no injected frequency to count periods of
+    lat_periods = [(o["detection_time_s"] - o["onset_s"]) * o["frequency_hz"] for o in det
+                   if o["kind"] != "spring_rupture"]
     hours = sum(o["flight_s"] for o in healthy) / 3600.0
     fp = sum(o["false_passivation"] for o in healthy)
     budget = [o["budget_used"] for o in omf]
@@ -268,12 +270,12 @@ def benchmark_plots(outcomes: list[dict], outdir: str) -> list[str]:
     mons = [m for m in dict.fromkeys(o["monitor"] for o in outcomes) if m != "keep"]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     for k, m in enumerate(mons):
-        det = [o for o in outcomes if o["monitor"] == m and o["detected"]]
+        det = [o for o in outcomes if o["monitor"] == m and o["detected"] and o["kind"] != "spring_rupture"]
         a1.loglog([o["frequency_hz"] for o in det], [max(o["detection_time_s"] - o["onset_s"], 1e-3) * 1e3 for o in det],
                   "o", ms=3, label=m, color=f"C{k}")
-        omf = [o for o in outcomes if o["monitor"] == m and o["kind"] is not None]
+        omf = [o for o in outcomes if o["monitor"] == m and o["kind"] not in (None, "spring_rupture")]
         a2.semilogx([o["frequency_hz"] for o in omf], [o["budget_used"] for o in omf], "o", ms=3, label=m, color=f"C{k}")
-    keep = [o for o in outcomes if o["monitor"] == "keep" and o["kind"] is not None]
+    keep = [o for o in outcomes if o["monitor"] == "keep" and o["kind"] not in (None, "spring_rupture")]
     a2.semilogx([o["frequency_hz"] for o in keep], [o["budget_used"] for o in keep], "x", ms=3, color="0.6",
                 label="left alone")
     f = np.logspace(-1, 2, 50)
@@ -286,6 +288,7 @@ def benchmark_plots(outcomes: list[dict], outdir: str) -> list[str]:
     a2.set_xlabel("OMF frequency (Hz)")
     a2.set_ylabel("fatigue budget used")
     a2.set_yscale("symlog", linthresh=1e-3)
+    a2.set_ylim(0.0, 2.0)
     a2.grid(alpha=0.3, which="both")
     a2.legend(fontsize=7)
     fig.tight_layout()
