@@ -11,20 +11,21 @@ the healthy one (the sum small, the difference large).
 Detection: the force fight F_ff = Ap (dP_1 - dP_2) / 2 (lbf, Ap = 2 in2) and the shared load
 F_sum = Ap (dP_1 + dP_2) / 2. A frame counts when |F_ff| > ``threshold_lbf`` and
 |F_ff| > ``ratio`` |F_sum|; a leaky counter (up one per counting frame, down ``leak`` per other frame)
-declares an OMF at ``persist_s`` of counting. Isolation, "the lane that leads":
-
-1. a lane whose pressure difference opposes the current its own loop commands (i dP < 0, mean over the
-   persistence window) is driving against its command: an electrical (current) failure or a broken
-   feedback spring on that lane;
-2. otherwise (both lanes obey their currents: the failed lane is obeying a false position), the lane
-   whose LVDT motion the on-board valve model (:class:`monitors.residual.ValveModel`) explains worst
-   (largest mean |LVDT - estimate| over the window).
+declares an OMF at ``persist_s`` of counting. Isolation, "the lane that leads": the lane whose LVDT
+motion the on-board valve model (:class:`monitors.residual.ValveModel`, driven by the lane's own
+commanded current and pressure difference) explains worst (largest mean |LVDT - estimate| over the
+window). A current failure moves the ram otherwise than its commanded current says; an LVDT failure
+reads a position the ram does not have. (An earlier rule that first picked a lane whose pressure
+difference opposes its own current was dropped: in a force fight the back-driven healthy lane also
+fights its current. On the dev suite's 100 OMF flights it made 6 wrong-lane isolations against 2
+without it, and caught 29 against 30 of the 32 damaging OMFs; ``python -m evaluate benchmark --suite
+dev --monitors force_fight``.)
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .base import CURRENT, DELTA_P, FRAME_PERIOD_S, MODE
+from .base import DELTA_P, FRAME_PERIOD_S, MODE
 from .residual import PISTON_AREA_IN2, ValveModel, new_blocks
 
 
@@ -54,7 +55,6 @@ class ForceFightMonitor:
     def reset(self, seed: int | None = None) -> None:
         self.model.reset()
         self.count = 0.0
-        self.fight = np.zeros(2)  # running mean of -i dP (positive: the lane fights its own current)
         self.unexplained = np.zeros(2)  # running mean of |LVDT - model|
         self.decided = 0
 
@@ -63,10 +63,8 @@ class ForceFightMonitor:
             return self.decided
         f = new_blocks(obs, self.decision_frames)
         dp = f[:, list(DELTA_P)]
-        cur = f[:, list(CURRENT)]
         r = self.model(f)
         a = self.alpha * len(f) / 10.0
-        self.fight += a * (np.mean(-cur * dp, axis=0) - self.fight)
         self.unexplained += a * (np.mean(np.abs(r), axis=0) - self.unexplained)
         ff = 0.5 * self.ap * (dp[:, 0] - dp[:, 1])
         fs = 0.5 * self.ap * (dp[:, 0] + dp[:, 1])
@@ -76,7 +74,6 @@ class ForceFightMonitor:
         if self.count < self.persist_frames:
             return 0
         active = f[-1, list(MODE)] < 0.5
-        score = np.where(self.fight > 0, 1e6 + self.fight, self.unexplained)  # rule 1 beats rule 2
-        score = np.where(active, score, -np.inf)
+        score = np.where(active, self.unexplained, -np.inf)
         self.decided = int(np.argmax(score)) + 1
         return self.decided
