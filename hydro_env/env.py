@@ -20,10 +20,6 @@ def _check_int(name, value, lo, hi):
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
 
 
-def _scenario_from_option(value) -> Scenario:
-    return as_scenario(value)
-
-
 class ElevatorOMFEnv(gym.Env):
     """Twin electro-hydraulic actuators on one elevator (Constantino, ITA 2010); one of them may
     develop an Oscillatory Malfunction (OMF). The agent is the flight-control computer's monitor: it
@@ -151,7 +147,7 @@ class ElevatorOMFEnv(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['scenario']")
         if "scenario" in options and options["scenario"] is not None:
-            return _scenario_from_option(options["scenario"])
+            return as_scenario(options["scenario"])
         return self.generator.sample(int(self.np_random.integers(0, 2 ** 31 - 1)))
 
     def _obs(self, i: int) -> np.ndarray:

@@ -330,7 +330,9 @@ class SensorNoise:
     at 14 bit, quantum 4/2^14 = 2.44e-4 in, noise 1e-4 in (0.4 LSB); pressure transducers over
     0..5000 psi at 12 bit, quantum 1.22 psi, noise 1.5 psi (0.03 % FS); servo-current sense over
     +-10 mA, noise 5e-3 mA (about 1 LSB of 12 bit). The plant itself is noise-free: an
-    environment applies these to what it observes (:meth:`apply`, with ``Scenario.noise_rng()``).
+    environment applies these to what it observes (hydro_env/observe.py draws them from a counter-based
+    generator keyed by the scenario seed; :meth:`apply` with ``Scenario.noise_rng()`` is the same model
+    for offline use).
     """
 
     lvdt_noise_in: float = 1.0e-4

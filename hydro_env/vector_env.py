@@ -68,9 +68,9 @@ class ElevatorOMFVectorEnv(VectorEnv):
         scenarios = options.get("scenarios") or [None] * self.num_envs
         if len(scenarios) != self.num_envs:
             raise ValueError(f"options['scenarios'] needs {self.num_envs} scenarios, got {len(scenarios)}")
-        from .env import _scenario_from_option
+        from .scenarios import as_scenario
         for i in range(self.num_envs):
-            sc = None if scenarios[i] is None else _scenario_from_option(scenarios[i])
+            sc = None if scenarios[i] is None else as_scenario(scenarios[i])
             self._reset_one(i, seeds[i], sc)
         return self._obs(), self._infos()
 

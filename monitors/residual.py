@@ -41,7 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .base import COMMAND, CURRENT, DELTA_P, FRAME_PERIOD_S, LVDT, MODE, frames
+from .base import CURRENT, DELTA_P, FRAME_PERIOD_S, LVDT, MODE, frames
 
 # ------------------------------------------------------------------------------------------- helpers
 C_IN, R_IN, L0_IN = 13.0, 4.0, 12.0  # nominal kinematics (hinge distance, horn radius, neutral length)
