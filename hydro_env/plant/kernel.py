@@ -140,7 +140,9 @@ def _derivatives(x, d, lp, gp, kin, t, hinge_moment, dx, aux):
         dx[o + L.S_LVDT] = first_order_rate(xp, x[o + L.S_LVDT], gp[L.GP_LVDT_WC])
 
 
-derivatives = njit(cache=True, error_model="numpy")(_derivatives)
+# inlined into every caller (numba IR): the per-sub-step call into a separate function cost ~17 %
+# of the sub-step (A/B in one process; same bits)
+derivatives = njit(cache=True, error_model="numpy", inline="always")(_derivatives)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -340,6 +342,7 @@ def advance_frames(x, d, lp, gp, kin, fat, fat_model, theta_cmd_deg, hinge_momen
         computer_frame(x, d, lp, gp, theta_cmd_deg[k])
         frame = d[L.D_FRAME]
         hm = hinge_moment_inlbf[k]
+        fat_phase = (int(frame) * nsub) % fat_every  # sub-steps since the last fatigue sample, mod fat_every
         for j in range(nsub):
             step = int(frame) * nsub + j
             t = step * dt
@@ -367,10 +370,13 @@ def advance_frames(x, d, lp, gp, kin, fat, fat_model, theta_cmd_deg, hinge_momen
             else:
                 substep_runge_kutta(x, d, lp, gp, kin, t, hm, aux, work, 2 if method == 1.0 else 4)
             _after_step(x, d, lp, gp, kin)
-            if track_fatigue and step % fat_every == 0:
+            if track_fatigue and fat_phase == 0:
                 # reaction loads Fr1, Fr2 at the start of the sub-step (aux of its derivative call)
                 for r in range(L.N_FATIGUE):
                     rainflow_push(fat[r], aux[L.A_LOAD + r // 2], fat_model[r])
+            fat_phase += 1
+            if fat_phase == fat_every:
+                fat_phase = 0
         d[L.D_FRAME] = frame + 1.0
         bad = first_invalid(x, gp)
         if bad >= 0:
