@@ -1,0 +1,58 @@
+"""``python -m train --algo ppo|recurrent-ppo|dqn [--config FILE] [--total-steps N] [--n-envs N] [--seed S]
+[--out DIR] [--resume CHECKPOINT]``: train an OMF detection policy (docs/training.md)."""
+from __future__ import annotations
+
+import os
+
+# numba's parallel env and torch share libgomp: with its default spin-waiting, the threads of one
+# burn the cores the other needs (PPO ran at ~770 instead of ~1800 steps/s on 2 cores). Must be set
+# before numba or torch load it.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+from .config import ALGOS, ConfigError  # noqa: E402
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume)")
+    ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
+    ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
+    ap.add_argument("--n-envs", type=int, metavar="N", help="plants in the batched env (overrides n_envs)")
+    ap.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the model and the env (default 0)")
+    ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<algo>_seed<S>)")
+    ap.add_argument("--resume", metavar="CHECKPOINT", help="a checkpoint's model.zip: continue that run")
+    ap.add_argument("--eval-freq", type=int, metavar="N", help="steps between dev evaluations (0: none)")
+    ap.add_argument("--eval-scenarios", type=int, metavar="N", help="dev scenarios per evaluation")
+    ap.add_argument("--checkpoint-freq", type=int, metavar="N", help="steps between checkpoints (0: none)")
+    ap.add_argument("--torch-threads", type=int, default=1, metavar="N",
+                    help="torch intra-op threads (default 1: the batched env uses the cores)")
+    ap.add_argument("--env-threads", type=int, metavar="N",
+                    help="numba threads of the batched env (default: all cores)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    return ap
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(argv)
+    from .trainer import train
+    try:
+        model, out, info = train(args.algo, args.config, args.total_steps, args.n_envs, args.seed, args.out,
+                                 args.resume, args.eval_freq, args.eval_scenarios, args.checkpoint_freq,
+                                 progress_bar=not args.no_progress, torch_threads=args.torch_threads,
+                                 env_threads=args.env_threads,
+                                 verbose=args.verbose, command=["python", "-m", "train", *argv])
+    except ConfigError as exc:
+        print(f"python -m train: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"trained {info['total_steps']} steps in {info['wall_time_s']} s ({info['steps_per_s']} steps/s); "
+          f"saved to {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

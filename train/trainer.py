@@ -1,0 +1,249 @@
+"""Build the batched env and the SB3 model from a resolved config, train, checkpoint, resume, save.
+
+Output directory (``--out``)::
+
+    model.zip          the final model (SB3 zip: policy weights, optimizer state, hyperparameters)
+    vecnormalize.pkl   the VecNormalize statistics the policy's observations are scaled with (if normalize)
+    config.yml         the resolved config: algo, run keys, hyperparameters, seed (what PolicyMonitor reads)
+    versions.json      python / numpy / numba / torch / SB3 / gymnasium / hydro-omf versions, git commit,
+                       command, wall time, total steps, steps/s
+    eval.jsonl         one line of benchmark metrics per evaluation (dev scenarios)
+    best/              the best-scoring model of the evaluations (model.zip, vecnormalize.pkl, config.yml, eval.json)
+    checkpoints/step_<N>/   periodic model.zip + vecnormalize.pkl + config.yml (resume from these)
+    tb/<algo>_<k>/     TensorBoard event files (``tensorboard --logdir out/tb``)
+"""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+from . import config as C
+
+
+def make_venv(cfg: dict, seed: int | None, vecnormalize_path: str | None = None):
+    """SB3VecEnv (native batch) -> VecMonitor -> VecNormalize (if configured) -> VecFrameStack (if > 1)."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
+
+    from hydro_env.sb3 import SB3VecEnv
+    venv = VecMonitor(SB3VecEnv(num_envs=cfg["n_envs"], seed=seed, **C.env_arguments(cfg["env_kwargs"])))
+    if cfg.get("features"):
+        from .features import ValveResidualVecEnv
+        venv = ValveResidualVecEnv(venv, cfg["features"], cfg["env_kwargs"].get("decision_frames", 10))
+    if vecnormalize_path is not None:
+        venv = VecNormalize.load(vecnormalize_path, venv)
+        venv.training = True
+    elif cfg["normalize"] is not None:
+        kw = dict(cfg["normalize"])
+        kw.setdefault("gamma", cfg["hyperparameters"].get("gamma", 0.99))
+        venv = VecNormalize(venv, **kw)
+    if cfg["frame_stack"] > 1:
+        venv = VecFrameStack(venv, cfg["frame_stack"])
+    return venv
+
+
+def observation_adapter(model, cfg: dict, copy_stats: bool = False):
+    """The PolicyMonitor adapter for ``model`` trained with ``cfg`` (its live VecNormalize statistics)."""
+    from evaluate.policy import BENCH_DECISION_FRAMES, BENCH_WINDOW_FRAMES, ObservationAdapter
+    vn = model.get_vec_normalize_env()
+    obs_rms, clip, eps = None, 10.0, 1e-8
+    if vn is not None and vn.norm_obs:
+        obs_rms = copy.deepcopy(vn.obs_rms) if copy_stats else vn.obs_rms
+        clip, eps = vn.clip_obs, vn.epsilon
+    ek = cfg["env_kwargs"]
+    return ObservationAdapter(ek.get("window_frames", BENCH_WINDOW_FRAMES), ek.get("decision_frames", BENCH_DECISION_FRAMES),
+                              cfg["frame_stack"], obs_rms, clip, eps, cfg.get("features"))
+
+
+def save_model_dir(model, folder: str, cfg: dict, replay_buffer: bool = False) -> str:
+    """model.zip + vecnormalize.pkl (if any) + config.yml (+ replay_buffer.pkl) into ``folder``."""
+    os.makedirs(folder, exist_ok=True)
+    model.save(os.path.join(folder, "model.zip"))
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(os.path.join(folder, "vecnormalize.pkl"))
+    C.dump({**cfg, "num_timesteps": int(model.num_timesteps)}, os.path.join(folder, "config.yml"))
+    if replay_buffer and getattr(model, "replay_buffer", None) is not None:
+        model.save_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
+    return folder
+
+
+def versions(extra: dict | None = None) -> dict:
+    """Package versions, git commit and the run's numbers (versions.json)."""
+    from importlib import metadata
+    out = {"python": platform.python_version(), "platform": platform.platform(), "cpu_count": os.cpu_count()}
+    for name, dist in (("numpy", "numpy"), ("numba", "numba"), ("torch", "torch"), ("stable_baselines3",
+                       "stable-baselines3"), ("sb3_contrib", "sb3-contrib"), ("gymnasium", "gymnasium"),
+                       ("hydro_omf", "hydro-omf")):
+        try:
+            out[name] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if out["hydro_omf"] is None:  # run from a checkout (PYTHONPATH=.) without pip install
+        try:
+            import tomllib
+            with open(os.path.join(root, "pyproject.toml"), "rb") as fh:
+                out["hydro_omf"] = tomllib.load(fh)["project"]["version"]
+        except (OSError, KeyError, ImportError, ValueError):
+            pass
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10).stdout.strip() or None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip() != ""
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = None, None
+    out["git_commit"], out["git_dirty"] = commit, dirty
+    try:
+        import torch
+        out["torch_threads"] = torch.get_num_threads()
+    except ImportError:
+        pass
+    out.update(extra or {})
+    return out
+
+
+def _build_model(cfg: dict, venv, seed, tb_dir: str, verbose: int):
+    cls = C.algo_class(cfg["algo"])
+    policy = cfg["policy"]
+    if policy in C.CUSTOM_POLICIES:
+        from .policies import CUSTOM_POLICIES
+        policy = CUSTOM_POLICIES[policy]
+    model = cls(policy, venv, seed=seed, device="cpu", tensorboard_log=tb_dir, verbose=verbose,
+                **C.algo_kwargs(cfg))
+    if cfg.get("initial_keep_probability") is not None:
+        bias_towards_keep(model, cfg["initial_keep_probability"])
+    return model
+
+
+def bias_towards_keep(model, p: float) -> None:
+    """Start a categorical policy at P(keep) = p, P(passivate 1) = P(passivate 2) = (1 - p) / 2.
+
+    A uniform start passivates within a few steps of every flight, so the first updates see almost
+    nothing but 3-step episodes (and the env spends its time resetting); from a policy that keeps
+    most of the time, a passivation is a rare exploratory event, as in the benchmark's flights.
+    SB3 initialises the action head with gain 0.01, so its bias sets the start."""
+    import math
+
+    import torch
+    if hasattr(model.policy, "set_keep_probability"):  # train.policies.LaneSymmetricPolicy
+        model.policy.set_keep_probability(p)
+        return
+    net = model.policy.action_net
+    with torch.no_grad():
+        net.weight.mul_(0.1)
+        net.bias.copy_(torch.tensor([math.log(p), math.log((1 - p) / 2), math.log((1 - p) / 2)]))
+
+
+def train(algo: str | None = None, config: str | None = None, total_steps: int | None = None,
+          n_envs: int | None = None, seed: int | None = 0, out: str | None = None, resume: str | None = None,
+          eval_freq: int | None = None, eval_scenarios: int | None = None, checkpoint_freq: int | None = None,
+          progress_bar: bool = True, torch_threads: int | None = 1, env_threads: int | None = None,
+          verbose: int = 0, command: list | None = None):
+    """One training run (or the continuation of one); returns (model, out_dir, versions dict)."""
+    t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    overrides = {"n_timesteps": total_steps, "n_envs": n_envs, "eval_freq": eval_freq,
+                 "eval_scenarios": eval_scenarios, "checkpoint_freq": checkpoint_freq}
+    if torch_threads is not None:
+        if not (isinstance(torch_threads, int) and torch_threads >= 1):
+            raise C.ConfigError(f"--torch-threads must be an integer >= 1, got {torch_threads!r}")
+    vn_path = None
+    if resume:
+        if not os.path.isfile(resume):
+            raise C.ConfigError(f"--resume: checkpoint {resume!r} does not exist (give a checkpoint's model.zip)")
+        ck = os.path.dirname(os.path.abspath(resume))
+        cfg = C.load_resolved(os.path.join(ck, "config.yml"))
+        if algo is not None and C.check_algo(algo) != cfg["algo"]:
+            raise C.ConfigError(f"--algo {algo} does not match the checkpoint's algorithm {cfg['algo']!r}")
+        if config is not None:
+            raise C.ConfigError("--config cannot be given with --resume: the checkpoint's config.yml is used")
+        if n_envs is not None and n_envs != cfg["n_envs"]:
+            raise C.ConfigError(f"--n-envs {n_envs}: a resumed run keeps the checkpoint's n_envs = {cfg['n_envs']}")
+        for k, v in overrides.items():
+            if v is not None:
+                cfg[k] = C._positive_int(k, v, allow_zero=k in ("eval_freq", "checkpoint_freq"))
+        done = int(cfg.pop("num_timesteps", 0))
+        seed = cfg.get("seed", seed)
+        if os.path.exists(os.path.join(ck, "vecnormalize.pkl")):
+            vn_path = os.path.join(ck, "vecnormalize.pkl")
+        # default out dir: the run the checkpoint belongs to (<out>/checkpoints/step_N/model.zip)
+        if out is None:
+            parent = os.path.dirname(ck)
+            out = os.path.dirname(parent) if os.path.basename(parent) == "checkpoints" else ck
+    else:
+        if algo is None:
+            raise C.ConfigError(f"--algo is required (allowed: {list(C.ALGOS)}) unless --resume is given")
+        cfg = C.resolve(algo, config, overrides)
+        if seed is not None and not (isinstance(seed, int) and seed >= 0):
+            raise C.ConfigError(f"--seed must be an integer >= 0, got {seed!r}")
+        cfg["seed"] = seed
+        out = out or os.path.join("runs", f"{cfg['algo']}_seed{seed}")
+    C.algo_class(cfg["algo"])  # clear error now if the extra is missing
+    if torch_threads is not None:
+        import torch
+        torch.set_num_threads(torch_threads)
+    if env_threads is not None:
+        import numba
+        if not (isinstance(env_threads, int) and 1 <= env_threads <= numba.config.NUMBA_NUM_THREADS):
+            raise C.ConfigError(f"--env-threads must be an integer in [1, {numba.config.NUMBA_NUM_THREADS}], "
+                                f"got {env_threads!r}")
+        numba.set_num_threads(env_threads)
+    os.makedirs(out, exist_ok=True)
+    tb_dir = os.path.join(out, "tb")
+
+    from .callbacks import BenchmarkEvalCallback, CheckpointEveryCallback
+    if resume:
+        cls = C.algo_class(cfg["algo"])
+        # the resumed env gets fresh (still seeded) scenario streams
+        env_seed = None if seed is None else int(seed) + 1_000_003 * (1 + done // max(1, cfg["n_envs"]))
+        venv = make_venv(cfg, env_seed, vn_path)
+        model = cls.load(resume, env=venv, device="cpu", tensorboard_log=tb_dir, verbose=verbose)
+        rb = os.path.join(os.path.dirname(os.path.abspath(resume)), "replay_buffer.pkl")
+        if hasattr(model, "load_replay_buffer") and os.path.exists(rb):
+            model.load_replay_buffer(rb)
+        done = int(model.num_timesteps)
+    else:
+        venv = make_venv(cfg, seed)
+        model = _build_model(cfg, venv, seed, tb_dir, verbose)
+        done = 0
+    remaining = cfg["n_timesteps"] - done
+    if remaining <= 0:
+        raise C.ConfigError(f"--total-steps {cfg['n_timesteps']}: the checkpoint is already at {done} steps; "
+                            f"give a larger total")
+    C.dump(cfg, os.path.join(out, "config.yml"))
+    callbacks = [CheckpointEveryCallback(cfg["checkpoint_freq"], out, cfg, cfg["save_replay_buffer"], verbose)]
+    if cfg["eval_freq"] > 0:
+        callbacks.append(BenchmarkEvalCallback(cfg["eval_freq"], cfg["eval_scenarios"], out, cfg, verbose=max(verbose, 1)))
+    if progress_bar:
+        import importlib.util
+        missing = [m for m in ("tqdm", "rich") if importlib.util.find_spec(m) is None]
+        if missing:
+            print(f"note: no progress bar ({', '.join(missing)} missing: pip install -e '.[train]')", file=sys.stderr)
+            progress_bar = False
+    t_learn = time.perf_counter()
+    model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=progress_bar,
+                reset_num_timesteps=not resume, tb_log_name=cfg["algo"])
+    learn_s = time.perf_counter() - t_learn
+    save_model_dir(model, out, cfg)
+    info = versions({"command": command if command is not None else sys.argv, "started": started,
+                     "wall_time_s": round(time.perf_counter() - t0, 1), "learn_time_s": round(learn_s, 1),
+                     "total_steps": int(model.num_timesteps), "steps_this_run": int(model.num_timesteps - done),
+                     "steps_per_s": round((model.num_timesteps - done) / max(learn_s, 1e-9), 1),
+                     "resumed_from": os.path.abspath(resume) if resume else None})
+    prev = os.path.join(out, "versions.json")
+    if resume and os.path.exists(prev):  # keep the history of the segments of a resumed run
+        with open(prev) as fh:
+            old = json.load(fh)
+        info["segments"] = old.get("segments", [{k: old.get(k) for k in ("command", "wall_time_s", "total_steps")}])
+        info["segments"].append({k: info[k] for k in ("command", "wall_time_s", "total_steps")})
+        info["wall_time_total_s"] = round(sum(s["wall_time_s"] or 0 for s in info["segments"]), 1)
+    with open(prev, "w") as fh:
+        json.dump(info, fh, indent=2)
+    venv.close()
+    return model, out, info
