@@ -1,4 +1,4 @@
-"""Command line: ``python -m evaluate [validate|benchmark|bench|calibrate|convergence|damage-map] ...``.
+"""Command line: ``python -m evaluate [validate|benchmark|campaign|tune|bench|calibrate|convergence|damage-map] ...``.
 
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
@@ -32,14 +32,69 @@ def build_parser():
     bm.add_argument("--plots", metavar="DIR")
     bm.add_argument("--jobs", type=int, default=None)
     bm.add_argument("--n", type=int, default=None, help="number of scenarios (smoke/dev/test); default the suite's")
+    bm.add_argument("--backend", default="local",
+                    help="local (process pool, default) | ray (pip install -e '.[ray]')")
+    bm.add_argument("--address", default=None,
+                    help="Ray cluster: auto | ray://HOST:10001 (default: a local Ray instance)")
+    cp = sub.add_parser("campaign",
+                        help="run or resume a declared grid / Monte-Carlo campaign (YAML): shards + summary")
+    cp.add_argument("spec", help="campaign spec, YAML or JSON (campaigns/*.yml, docs/scaleout.md)")
+    cp.add_argument("--out", metavar="DIR", default=None, help="output folder (default results/NAME)")
+    cp.add_argument("--backend", default=None, help="local | ray (default: the spec's execution.backend, else local)")
+    cp.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
+    cp.add_argument("--jobs", type=int, default=None,
+                    help="local worker processes / local Ray CPUs (default all cores)")
+    cp.add_argument("--max-shards", type=int, default=None, help="compute at most N missing shards, then stop")
+    cp.add_argument("--rebuild", action="store_true", help="discard the shards of a different spec in --out")
+    cp.add_argument("--ship-code", action="store_true",
+                    help="ray: upload this checkout's packages to the workers (runtime_env py_modules)")
+    cp.add_argument("--dry-run", action="store_true", help="validate the spec and print its size only")
+    tu = sub.add_parser("tune", help="Ray Tune: monitor thresholds or policy hyperparameters, S-N score on dev")
+    tsub = tu.add_subparsers(dest="what")
+    tm = tsub.add_parser("monitor", help="tune a monitor's thresholds (spaces from monitors/tune.py)")
+    tm.add_argument("--monitor", required=True, help="built-in monitor name")
+    tm.add_argument("--search", default="grid",
+                    help="grid (monitors/tune.py values) | random (log-uniform around them)")
+    tm.add_argument("--samples", type=int, default=8, help="random search: number of trials")
+    tm.add_argument("--n", type=int, default=24, help="dev scenarios per trial (the full dev suite is 200)")
+    tm.add_argument("--seed", type=int, default=0, help="random search seed")
+    tp = tsub.add_parser("policy", help="policy hyperparameter search (train.run, then the dev benchmark)")
+    tp.add_argument("--samples", type=int, default=4)
+    tp.add_argument("--n", type=int, default=24, help="dev scenarios to score each trained policy on")
+    tp.add_argument("--timesteps", type=int, default=20_000, help="training timesteps per trial")
+    tp.add_argument("--seed", type=int, default=0)
+    for t in (tm, tp):
+        t.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
+        t.add_argument("--jobs", type=int, default=None, help="CPUs of a local Ray instance (default all cores)")
+        t.add_argument("--out", metavar="DIR", default="results/tune", help="Ray Tune storage and best-config JSON")
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
     return ap
 
 
+def shipped_policy():
+    """The trained policy the repo ships (policies/<name>/model.zip), if the train extra can load it;
+    otherwise None, with a printed note saying why it is left out."""
+    import glob
+    import importlib.util
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    found = sorted(glob.glob(os.path.join(root, "policies", "*", "model.zip")))
+    if not found:
+        return None
+    missing = [m for m in ("torch", "stable_baselines3", "yaml") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"note: the shipped policy {os.path.relpath(found[0], root)} is not scored: it needs the train "
+              f"extra ({', '.join(missing)} missing; pip install torch==2.13.0 && pip install -e '.[train]')")
+        return None
+    rel = os.path.relpath(found[0])
+    return found[0] if rel.startswith("..") else rel
+
+
 def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
-    """The main job: validation rows and figures, then the benchmark of every built-in monitor."""
+    """The main job: validation rows and figures, then the benchmark of every built-in monitor (and of
+    the shipped trained policy, when the train extra is installed)."""
     import os
     import time
 
@@ -48,8 +103,8 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
     vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs)
-    bmmain(suite, "all", None, os.path.join(out_dir, "results.json"), os.path.join(out_dir, "results.csv"),
-           os.path.join(out_dir, "figures", "benchmark"), jobs)
+    bmmain(suite, "all", shipped_policy(), os.path.join(out_dir, "results.json"),
+           os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs)
     print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
     return 0
 
@@ -63,6 +118,16 @@ def main(argv=None):
         a = ap.parse_args(argv)
         return report(a.out, a.jobs)
     args = build_parser().parse_args(argv)
+    if args.command not in ("benchmark", "campaign", "tune"):
+        return _run(args)
+    try:
+        return _run(args)
+    except (ValueError, ImportError) as exc:  # bad input or a missing extra: one line, not a traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args):
     if args.command == "validate":
         from .validate import main as vmain
         return vmain(getattr(args, "json", None), getattr(args, "plots", None), getattr(args, "jobs", None))
@@ -78,7 +143,22 @@ def main(argv=None):
         return 0
     if args.command == "benchmark":
         from .benchmark import main as bmmain
-        return bmmain(args.suite, args.monitors, args.policy, args.json, args.csv, args.plots, args.jobs, args.n)
+        return bmmain(args.suite, args.monitors, args.policy, args.json, args.csv, args.plots, args.jobs, args.n,
+                      args.backend, args.address)
+    if args.command == "campaign":
+        from .campaign import main as cpmain
+        from .backends import ship_code_runtime_env
+        return cpmain(args.spec, args.out, args.backend, args.jobs, args.address, args.max_shards, args.rebuild,
+                      ship_code_runtime_env() if args.ship_code else None, args.dry_run)
+    if args.command == "tune":
+        from . import ray_tune
+        if args.what == "monitor":
+            return ray_tune.main_monitor(args.monitor, args.search, args.samples, args.n, args.seed, args.out,
+                                         args.address, args.jobs)
+        if args.what == "policy":
+            return ray_tune.main_policy(args.samples, args.n, args.timesteps, args.seed, args.out, args.address,
+                                        args.jobs)
+        build_parser().parse_args(["tune", "--help"])
     if args.command == "bench":
         from .bench import main as bmain
         return bmain(args.json, args.seconds)

@@ -15,7 +15,6 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -163,29 +162,32 @@ def _worker(args):
     return out
 
 
-def run_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = None, progress: bool = True) -> list[dict]:
-    """Every monitor (and the keep reference) on every scenario, across the cores."""
-    specs = ["keep"] + [s for s in specs if s != "keep"]
+def run_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = None, progress: bool = True,
+              backend: str = "local", address: str | None = None) -> list[dict]:
+    """Every monitor (and the keep reference) on every scenario, across the cores (``backend``
+    "local", a process pool of ``jobs``) or a Ray cluster (``backend`` "ray", ``address`` None for a
+    local instance, "auto" or "ray://host:10001"; evaluate/backends.py). Outcomes come in scenario
+    order, each scenario's in ``["keep", *specs]`` order, whatever the backend or the number of jobs."""
+    from .backends import check_backend, get_backend
+    check_backend(backend)
+    specs = list(dict.fromkeys(["keep"] + [s for s in specs if s != "keep"]))
     for s in specs:  # fail fast, in this process, on a bad name
         make_monitor(s)
-    jobs = jobs or os.cpu_count() or 1
-    chunks = [[sc.to_dict() for sc in scenarios[i::max(1, 4 * jobs)]] for i in range(max(1, 4 * jobs))]
-    chunks = [c for c in chunks if c]
     t0 = time.perf_counter()
-    results = []
-    if jobs > 1 and len(chunks) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            for k, r in enumerate(ex.map(_worker, [(specs, c) for c in chunks])):
-                results += r
-                if progress:
-                    _bar(k + 1, len(chunks), t0)
-    else:
-        for k, c in enumerate(chunks):
-            results += _worker((specs, c))
-            if progress:
-                _bar(k + 1, len(chunks), t0)
+    with get_backend(backend, jobs, address) as be:
+        jobs = be.workers if backend == "ray" else (jobs or os.cpu_count() or 1)
+        k = max(1, 4 * jobs)
+        chunks = [[sc.to_dict() for sc in scenarios[i::k]] for i in range(k)]
+        chunks = [c for c in chunks if c]
+        per_chunk = be.map(_worker, [(specs, c) for c in chunks],
+                           progress=(lambda d, t: _bar(d, t, t0)) if progress else None)
     if progress:
         sys.stderr.write("\n")
+    by_pos: list[list[dict]] = [[] for _ in scenarios]
+    for i, rows in enumerate(per_chunk):  # chunk i holds scenarios i, i + k, i + 2k, ...
+        for j in range(len(rows) // len(specs)):
+            by_pos[i + j * k] = rows[j * len(specs):(j + 1) * len(specs)]
+    results = [r for rows in by_pos for r in rows]
     keep = {r["seed"]: r for r in results if r["monitor"] == "keep"}
     for r in results:
         r["damaging"] = bool(r["kind"] is not None and keep[r["seed"]]["structure_spent"])
@@ -325,15 +327,20 @@ def benchmark_plots(outcomes: list[dict], outdir: str) -> list[str]:
 
 # ------------------------------------------------------------------ entry point
 def main(suite: str = "dev", monitors: str = "all", policy: str | None = None, json_path: str | None = None,
-         csv_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None, n: int | None = None) -> int:
+         csv_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None, n: int | None = None,
+         backend: str = "local", address: str | None = None) -> int:
+    from .backends import check_backend
+    check_backend(backend)
+    if address and backend != "ray":
+        raise ValueError(f"address = {address!r} applies to backend 'ray' only (give --backend ray)")
     scenarios = suite_scenarios(suite, n)
     specs = monitor_specs(monitors)
     if policy:
         specs.append(f"policy:{policy}")
     digest = suite_hash(scenarios)
-    print(f"suite {suite!r}: {len(scenarios)} scenarios, hash {digest}; monitors: {specs}")
+    print(f"suite {suite!r}: {len(scenarios)} scenarios, hash {digest}; monitors: {specs}; backend {backend}")
     t0 = time.perf_counter()
-    outcomes = run_suite(scenarios, specs, jobs=jobs, progress=sys.stderr.isatty())
+    outcomes = run_suite(scenarios, specs, jobs=jobs, progress=sys.stderr.isatty(), backend=backend, address=address)
     rows = [r for r in leaderboard(outcomes) if r["monitor"] != "keep" or monitors == "keep"]
     print(format_leaderboard(rows))
     print(f"benchmark computed in {time.perf_counter() - t0:.1f} s")

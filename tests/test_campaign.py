@@ -1,0 +1,240 @@
+"""Campaigns: spec validation, index-addressable flights, shards, resume, summary = benchmark metrics,
+and the same records on the local process pool and on a local Ray instance (ray.init(num_cpus=2))."""
+import copy
+import json
+import os
+import sys
+
+import pytest
+
+from evaluate import backends as BK
+from evaluate import benchmark as B
+from evaluate import campaign as C
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# 2 s flights: 2 failures x 2 frequencies + 1 spring rupture, 2 draws, + 2 healthy = 12 flights x 2 monitors
+SPEC = {
+    "name": "t", "kind": "grid", "monitors": ["force_fight"], "seed": 3, "shard_size": 3,
+    "flight": {"duration_s": 2.0, "segment_duration_range_s": [0.3, 1.0]},
+    "grid": {"failures": ["electrical_liquid", "lvdt_solid", "spring_rupture"], "lanes": [1],
+             "frequencies_hz": [3.0, 30.0], "amplitudes": {"electrical_liquid": [4.0], "lvdt_solid": [0.05]},
+             "onsets_s": [0.5], "tolerance_draws": 2, "healthy_flights": 2},
+    "summary": {"group_by": [[], ["kind"], ["kind", "frequency_hz"]]},
+}
+
+
+def spec(**over):
+    s = copy.deepcopy(SPEC)
+    s.update(over)
+    return s
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted local run (2 processes): records and result."""
+    out = str(tmp_path_factory.mktemp("ref"))
+    res = C.run_campaign(spec(), out, jobs=2)
+    assert res["complete"] and res["computed"] == list(range(4))
+    return C.load_results(out), res
+
+
+# ---------------------------------------------------------------------------------------------- spec
+@pytest.mark.parametrize("raw, match", [
+    (spec(shards=3), "unknown key 'shards'; allowed keys"),
+    (spec(kind="lattice"), r"campaign.kind = 'lattice' is not allowed; allowed: \['grid', 'monte_carlo'\]"),
+    (spec(format="xlsx"), "campaign.format = 'xlsx' is not allowed"),
+    (spec(monitors=["no_such_monitor"]), "unknown monitor 'no_such_monitor'"),
+    (spec(monitors=[{"name": "residual", "params": {"threshold": 1}}]), "bad params.*allowed params.*threshold_in"),
+    (spec(monitors=["residual", {"name": "residual"}]), "label 'residual' is used twice"),
+    (spec(execution={"backend": "spark"}), r"backend = 'spark' is not allowed; allowed: \['local', 'ray'\]"),
+    (spec(flights=10), "campaign.flights applies to kind 'monte_carlo'"),
+    (spec(conditions={"c": {"tolerance_scale": 9.0}}), r"conditions\['c'\].*tolerance_scale"),
+    (spec(conditions={"c": {"wind": 1}}), r"conditions\['c'\]: unknown key 'wind'"),
+    (spec(summary={"group_by": [["colour"]]}), r"summary.group_by\[0\]\[0\] = 'colour' is not allowed"),
+    (spec(shard_size=0), "campaign.shard_size must be an integer"),
+])
+def test_bad_specs_name_the_parameter(raw, match):
+    with pytest.raises(ValueError, match=match):
+        C.load_spec(raw)
+
+
+@pytest.mark.parametrize("grid_over, match", [
+    ({"failures": ["electrical_solid", "short_circuit"]}, r"grid.failures\[1\] = 'short_circuit' is not allowed"),
+    ({"lanes": [1, 3]}, r"grid.lanes\[1\] = 3 is not allowed; allowed: \[1, 2\]"),
+    ({"frequencies_hz": [3.0, -1.0]}, r"grid.frequencies_hz\[1\] = -1.0 is outside the allowed range \(0.0, 250.0\]"),
+    ({"frequencies_hz": ["fast"]}, r"grid.frequencies_hz\[0\] must be a number"),
+    ({"amplitudes": {"electrical_liquid": [4.0], "lvdt_solid": [5.0]}}, r"lvdt_solid.*outside the allowed range"),
+    ({"amplitudes": {"electrical_liquid": [4.0]}}, "grid.amplitudes: missing 'lvdt_solid'"),
+    ({"onsets_s": [3.0]}, r"grid.onsets_s\[0\] = 3.0 is outside the allowed range \[0.0, 2.0\]"),
+    ({"tolerance_draws": 0}, "grid.tolerance_draws must be an integer"),
+    ({"waveforms": ["sawtooth"]}, r"grid.waveforms\[0\] = 'sawtooth' is not allowed"),
+    ({"speed": 1}, "campaign.grid: unknown key 'speed'"),
+])
+def test_bad_grid_values(grid_over, match):
+    s = spec()
+    s["grid"].update(grid_over)
+    with pytest.raises(ValueError, match=match):
+        C.load_spec(s)
+
+
+def test_unknown_backend_everywhere(tmp_path):
+    with pytest.raises(ValueError, match=r"backend = 'slurm' is not allowed; allowed: \['local', 'ray'\]"):
+        C.run_campaign(spec(), str(tmp_path), backend="slurm")
+    with pytest.raises(ValueError, match="backend = 'slurm'"):
+        B.run_suite(B.suite_scenarios("smoke", 1), ["residual"], backend="slurm")
+    with pytest.raises(ValueError, match="applies to backend 'ray' only"):
+        BK.get_backend("local", address="auto")
+
+
+def test_ray_missing_gives_the_install_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(BK.BackendUnavailable, match=r"pip install -e '\.\[ray\]'"):
+        BK.get_backend("ray")
+
+
+def test_layout_is_index_addressable():
+    s = C.load_spec(spec())
+    assert s["n_flights"] == (2 * 2 + 1) * 2 + 2  # (2 failures x 2 freqs + spring) x 2 draws + 2 healthy
+    lay = C._Layout(s)
+    alls = C.scenarios(s)
+    assert [lay.scenario(i)[0] for i in (7, 2, 11)] == [alls[7], alls[2], alls[11]]  # any order, same flights
+    assert C.scenarios(s) == alls
+    kinds = [None if x.omf is None else x.omf["kind"] for x in alls]
+    assert kinds.count(None) == 2 and kinds.count("spring_rupture") == 2
+    # one tolerance draw = one base scenario for every grid point (common random numbers)
+    d0 = [x for x in alls if x.omf is not None and x.omf["kind"] == "electrical_liquid"]
+    assert d0[0].tolerances == d0[2].tolerances and d0[0].tolerances != d0[1].tolerances
+    # another seed, other draws; the hash follows what decides results, not where it runs
+    assert C.scenarios(spec(seed=4))[0].tolerances != alls[0].tolerances
+    assert C.spec_hash(s) == C.spec_hash(C.load_spec(spec(execution={"backend": "ray", "jobs": 8})))
+    assert C.spec_hash(s) != C.spec_hash(C.load_spec(spec(seed=4)))
+    mc = C.load_spec({"kind": "monte_carlo", "flights": 5, "monitors": ["residual"],
+                      "conditions": {"a": {}, "b": {"tolerance_scale": 2.0}}})
+    assert mc["n_flights"] == 10 and len({x.seed for x in C.scenarios(mc)}) == 10
+
+
+def test_shard_files_round_trip(tmp_path, reference):
+    recs = reference[0][:6]
+    assert any(r["detection_time_s"] is None for r in recs) and any(r["kind"] is None for r in reference[0])
+    p = str(tmp_path / "x.csv")
+    C.write_records(p, recs, "csv")
+    assert C.read_records(p) == recs
+    pytest.importorskip("pyarrow")
+    p = str(tmp_path / "x.parquet")
+    C.write_records(p, reference[0], "parquet")
+    assert C.read_records(p) == reference[0]
+
+
+# ---------------------------------------------------------------------------------------------- local runs
+def test_summary_is_the_benchmark_metrics(reference):
+    recs, res = reference
+    assert len(recs) == 12 * 2 and [r["monitor"] for r in recs[:2]] == ["keep", "force_fight"]
+    assert [r["flight"] for r in recs[::2]] == list(range(12))
+    for m in ("keep", "force_fight"):
+        want = B.metrics([r for r in recs if r["monitor"] == m])
+        got = next(r for r in res["rows"] if r["monitor"] == m and r["group_by"] == "all")
+        for k, v in want.items():
+            assert got[k] == pytest.approx(v, rel=1e-12, nan_ok=True), k
+    by_kind = [r for r in res["rows"] if r["group_by"] == "kind" and r["monitor"] == "keep"]
+    assert sorted(r["group"] for r in by_kind) == ["electrical_liquid", "healthy", "lvdt_solid", "spring_rupture"]
+    assert sum(r["n_flights"] for r in by_kind) == 12
+    summary = json.load(open(os.path.join(res["out_dir"], "summary.json")))
+    assert summary["n_flights"] == 12 and summary["spec_hash"] == res["spec_hash"]
+    assert os.path.exists(os.path.join(res["out_dir"], "summary.csv"))
+
+
+def test_interrupted_campaign_resumes_without_recomputing(tmp_path, reference):
+    out = str(tmp_path / "c")
+    first = C.run_campaign(spec(), out, jobs=1, max_shards=2)  # "interrupted" after two shards
+    assert first["computed"] == [0, 1] and not first["complete"] and not first["rows"]
+    assert not os.path.exists(os.path.join(out, "summary.json"))
+    shard = [os.path.join(out, "shards", f"shard-{k:06d}.csv") for k in (0, 1)]
+    stamps = [os.stat(p).st_mtime_ns for p in shard]
+    second = C.run_campaign(spec(), out, jobs=2)
+    assert second["skipped"] == [0, 1] and second["computed"] == [2, 3] and second["complete"]
+    assert [os.stat(p).st_mtime_ns for p in shard] == stamps  # finished shards untouched
+    assert C.load_results(out) == reference[0]  # = the uninterrupted run
+    third = C.run_campaign(spec(), out)
+    assert third["computed"] == [] and third["skipped"] == [0, 1, 2, 3]
+    # a lost shard and a half-written one (a killed run): only that shard is flown again
+    os.remove(os.path.join(out, "shards", "shard-000002.csv"))
+    open(os.path.join(out, "shards", "shard-000002.csv.tmp-999"), "w").write("flight,cond")
+    fourth = C.run_campaign(spec(), out, jobs=1)
+    assert fourth["computed"] == [2] and C.load_results(out) == reference[0]
+    assert sorted(os.listdir(os.path.join(out, "shards"))) == [f"shard-{k:06d}.csv" for k in range(4)]
+    # a changed spec is refused, then rebuilt on request
+    with pytest.raises(ValueError, match=r"hashes to .*rebuild=True \(--rebuild\)"):
+        C.run_campaign(spec(seed=4), out, max_shards=0)
+    rebuilt = C.run_campaign(spec(seed=4), out, max_shards=0, rebuild=True)
+    assert rebuilt["computed"] == [] and os.listdir(os.path.join(out, "shards")) == []
+    assert C.read_manifest(out)["spec_hash"] == C.spec_hash(C.load_spec(spec(seed=4)))
+
+
+def test_run_suite_order_does_not_depend_on_jobs():
+    sc = B.suite_scenarios("smoke", 3)
+    a = B.run_suite(sc, ["force_fight"], jobs=1, progress=False)
+    b = B.run_suite(sc, ["force_fight"], jobs=2, progress=False)
+    assert a == b and [r["seed"] for r in a[::2]] == [s.seed for s in sc]
+
+
+def test_cli_errors_and_dry_run(tmp_path, capsys):
+    from evaluate.__main__ import main
+    p = tmp_path / "s.json"
+    p.write_text(json.dumps(spec()))
+    assert main(["campaign", str(p), "--backend", "dask", "--out", str(tmp_path / "o")]) == 2
+    assert "backend = 'dask' is not allowed" in capsys.readouterr().err
+    assert main(["benchmark", "--suite", "smoke", "--n", "1", "--backend", "dask"]) == 2
+    assert main(["campaign", str(p), "--dry-run"]) == 0
+    assert "12 flights x 2 monitors" in capsys.readouterr().out
+    pytest.importorskip("yaml")
+    for name, n in (("small", 48), ("certification", 49200), ("monte_carlo", 1000)):
+        s = C.load_spec(os.path.join(ROOT, "campaigns", f"{name}.yml"))
+        assert s["name"] == name and s["n_flights"] == n
+
+
+# ---------------------------------------------------------------------------------------------- ray
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()
+
+
+def test_ray_backend_gives_the_same_records(tmp_path, reference, local_ray):
+    res = C.run_campaign(spec(), str(tmp_path), backend="ray")
+    assert res["backend"] == "ray" and res["workers"] == 2 and res["complete"]
+    assert C.load_results(str(tmp_path)) == reference[0]  # exactly
+    rows = [json.load(open(os.path.join(d, "summary.json")))["rows"] for d in (str(tmp_path), reference[1]["out_dir"])]
+    assert rows[0] == rows[1]  # NaN written as null
+    sc = B.suite_scenarios("smoke", 3)
+    assert B.run_suite(sc, ["force_fight"], progress=False, backend="ray") == \
+        B.run_suite(sc, ["force_fight"], jobs=2, progress=False)
+    # a local pool started from a Ray driver uses a forkserver, and still agrees
+    with BK.get_backend("local", jobs=2) as be:
+        assert be.map(C.run_shard, [(C.load_spec(spec()), 1)]) == [reference[0][6:12]]
+
+
+def test_ray_tune_monitor_threshold_on_dev(tmp_path, local_ray):
+    pytest.importorskip("ray.tune")
+    from evaluate import ray_tune
+    from monitors.tune import SWEEPS
+    with pytest.raises(ValueError, match=r"search = 'bayes' is not allowed"):
+        ray_tune.tune_monitor("force_fight", search="bayes")
+    with pytest.raises(ValueError, match="has no tuning space"):
+        ray_tune.tune_monitor("keep")
+    out = ray_tune.tune_monitor("force_fight", "grid", n=2, out_dir=str(tmp_path))
+    assert out["suite"] == "dev" and out["suite_hash"] == B.suite_hash(B.suite_scenarios("dev", 2))
+    values = SWEEPS["force_fight"][1]
+    assert len(out["trials"]) == len(values) and out["best_params"]["threshold_lbf"] in values
+    assert out["best_score"] == max(t["score"] for t in out["trials"])
+    # a trial's score is the benchmark's on the same dev scenarios (2000 lbf is the default threshold)
+    bench = B.run_suite(B.suite_scenarios("dev", 2), ["force_fight"], jobs=1, progress=False)
+    trial = next(t for t in out["trials"] if t["params"]["threshold_lbf"] == 2000.0)
+    assert trial["score"] == pytest.approx(B.metrics([o for o in bench if o["monitor"] == "force_fight"])["score"],
+                                           rel=1e-12)
+    assert json.load(open(tmp_path / "best_force_fight.json"))["best_params"] == out["best_params"]
