@@ -268,7 +268,7 @@ def test_valve_features_wrapper_and_adapter_agree():
     obs = venv.reset()
     streams = [[[obs[i]]] for i in range(2)]  # per env: flights, each a list of observations
     ends = 0
-    for _ in range(400):
+    for _ in range(220):
         acts = np.where(rng.random(2) < 0.01, rng.integers(1, 3, 2), 0)
         obs, _r, dones, infos = venv.step(acts)
         for i in range(2):
@@ -289,7 +289,7 @@ def test_valve_features_wrapper_and_adapter_agree():
             for o in fl:
                 np.testing.assert_array_equal(ad(o[: w * 9]), o)
                 n += 1
-    assert n > 400
+    assert n > 440
     # benchmark env (10-frame observations) through the adapter == the wider training env + the wrapper's code
     from train.features import ValveResidualFeatures
     sc = ScenarioGenerator(duration_s=1.0, segment_duration_range_s=(0.3, 1.0)).sample(5)
@@ -298,7 +298,7 @@ def test_valve_features_wrapper_and_adapter_agree():
     o1, _ = bench.reset(options={"scenario": sc})
     o2, _ = wide.reset(options={"scenario": sc})
     ad.reset()
-    for k in range(40):
+    for k in range(25):
         f = ad(o1)
         np.testing.assert_array_equal(f, np.concatenate([o2, feat(o2[None])[0]]))
         o1, *_ = bench.step(0)

@@ -2,6 +2,8 @@
 # Run keys: policy, n_timesteps, n_envs, normalize, frame_stack, env_kwargs, eval_freq, eval_scenarios,
 # checkpoint_freq, save_replay_buffer, initial_keep_probability; every other key is a PPO argument.
 # ppo-valve.yml with a 10-frame (20 ms) raw window: the valve-model features carry the history.
+# The shipped policy (policies/ppo_valve_w10) is this config's best/ model at its 500k-step evaluation
+# (docs/training.md: command, wall time, leaderboard rows, and what limits it).
 HydroOMF/ElevatorOMF-v0:
   policy: MlpPolicy
   n_timesteps: !!float 3e6

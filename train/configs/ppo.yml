@@ -1,8 +1,8 @@
 # PPO on the native batch (rl-zoo3 layout: hyperparameters under the env id).
 # Run keys: policy, n_timesteps, n_envs, normalize, frame_stack, env_kwargs, eval_freq, eval_scenarios,
 # checkpoint_freq, save_replay_buffer, initial_keep_probability; every other key is a PPO argument.
-# The shipped policy (policies/ppo_mlp_w50) is this config's best/ model at its 250k-step evaluation
-# (docs/training.md: command, wall time, leaderboard rows, and what limits it).
+# The previous shipped policy (ppo_mlp_w50, removed) was this config's best/ model at its 250k-step
+# evaluation; the shipped one (policies/ppo_valve_w10) is ppo-valve-w10.yml (docs/training.md).
 HydroOMF/ElevatorOMF-v0:
   policy: MlpPolicy
   n_timesteps: !!float 3e6

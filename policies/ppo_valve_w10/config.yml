@@ -1,19 +1,20 @@
 algo: ppo
-config_file: train/configs/ppo.yml
+config_file: train/configs/ppo-valve-w10.yml
 policy: MlpPolicy
-n_timesteps: 3000000
+n_timesteps: 1000000
 n_envs: 32
 normalize:
   norm_obs: true
   norm_reward: false
 frame_stack: 1
 env_kwargs:
-  window_frames: 50
-eval_freq: 250000
+  window_frames: 10
+eval_freq: 100000
 eval_scenarios: 48
 checkpoint_freq: 500000
 save_replay_buffer: false
 initial_keep_probability: 0.995
+features: valve_residual
 hyperparameters:
   n_steps: 64
   batch_size: 512
@@ -35,4 +36,4 @@ hyperparameters:
       - 64
     activation_fn: tanh
 seed: 0
-num_timesteps: 250016
+num_timesteps: 500000
