@@ -121,6 +121,44 @@ def fly(monitor, scenario: Scenario, env=None) -> dict:
         obs, _r, term, trunc, info = env.step(int(monitor.act(obs)))
         if term or trunc:
             break
+    return outcome(scenario, env, info)
+
+
+def fly_all(monitors: dict, scenario: Scenario, env=None) -> dict:
+    """Every monitor of ``monitors`` (name -> monitor) on one scenario; outcomes by name, each equal
+    to ``fly(monitor, scenario)``. The monitors share one flight while they all keep (until then
+    every one of them sees the same observations); a monitor that acts forks the env at that step
+    (``ElevatorOMFEnv.fork``) and flies on alone. Healthy flights that nobody trips cost one
+    simulation instead of one per monitor."""
+    from hydro_env.env import ElevatorOMFEnv
+    env = env or ElevatorOMFEnv()
+    obs, info = env.reset(options={"scenario": scenario})
+    for m in monitors.values():
+        m.reset(scenario.seed)
+    riding = list(monitors)
+    out = {}
+    while riding:
+        actions = {name: int(monitors[name].act(obs)) for name in riding}
+        for name, a in actions.items():
+            if a != 0:
+                branch = env.fork()
+                b_obs, _r, term, trunc, b_info = branch.step(a)
+                while not (term or trunc):
+                    b_obs, _r, term, trunc, b_info = branch.step(int(monitors[name].act(b_obs)))
+                out[name] = outcome(scenario, branch, b_info)
+        riding = [name for name in riding if actions[name] == 0]
+        if not riding:
+            break
+        obs, _r, term, trunc, info = env.step(0)
+        if term or trunc:
+            for name in riding:
+                out[name] = outcome(scenario, env, info)
+            break
+    return {name: out[name] for name in monitors}
+
+
+def outcome(scenario: Scenario, env, info: dict) -> dict:
+    """The flat outcome of a finished flight of ``scenario`` in ``env`` (its last ``info``)."""
     first_pass = [None if t < 0 else float(t) for t in env.batch.passivated_at[0]]  # latched command times
     omf = scenario.omf
     onset = None if omf is None else float(omf["onset_s"])
@@ -155,8 +193,7 @@ def _worker(args):
     out = []
     for d in scen_dicts:
         sc = Scenario.from_dict(d)
-        for s, m in mons.items():
-            r = fly(m, sc, env)
+        for s, r in fly_all(mons, sc, env).items():
             r["monitor"] = s
             out.append(r)
     return out

@@ -428,17 +428,16 @@ def run_shard(args) -> list[dict]:
     """Worker: fly shard ``k`` of ``spec``: its records, flight by flight, monitors in spec order."""
     spec, k = args
     from hydro_env.env import ElevatorOMFEnv
-    from .benchmark import fly
+    from .benchmark import fly_all
     lay = _Layout(spec)
     env = ElevatorOMFEnv()
-    mons = [(m["label"], build_monitor(m)) for m in spec["monitors"]]
+    mons = {m["label"]: build_monitor(m) for m in spec["monitors"]}
     out = []
     lo, hi = k * spec["shard_size"], min((k + 1) * spec["shard_size"], spec["n_flights"])
     for i in range(lo, hi):
         sc, cond, draw = lay.scenario(i)
         rows = []
-        for label, mon in mons:
-            r = fly(mon, sc, env)
+        for label, r in fly_all(mons, sc, env).items():  # one shared flight until a monitor acts
             r.update(flight=i, condition=cond, draw=draw, monitor=label,
                      waveform=None if sc.omf is None else sc.omf["waveform"])
             rows.append(r)

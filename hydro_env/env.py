@@ -134,6 +134,17 @@ class ElevatorOMFEnv(gym.Env):
         self._last_info = info
         return self._obs(0), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), info
 
+    def fork(self) -> "ElevatorOMFEnv":
+        """An independent copy of this env in its current state: both step on alone and give what
+        this env alone would have given (the benchmark branches one flight into every monitor's)."""
+        import copy
+        new = copy.copy(self)
+        new.batch = self.batch.fork()
+        new._last_info = dict(self._last_info)
+        if getattr(self, "_np_random", None) is not None:
+            new._np_random = copy.deepcopy(self._np_random)
+        return new
+
     def render(self):
         if self.render_mode != "rgb_array":
             return None

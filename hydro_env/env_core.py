@@ -8,6 +8,7 @@ the fatigue damage against the exposure budget and keeps the episode bookkeeping
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -97,6 +98,16 @@ class PlantBatch:
         self.damage_prev = np.zeros(n)
         self.passivated_at = np.full((n, 2), -1.0)
         self.detection_time = np.full(n, np.nan)
+
+    def fork(self) -> "PlantBatch":
+        """An independent copy in the current state (every array copied; scenarios and their input
+        series shared, they are never written): a branch that steps on without touching this one."""
+        new = copy.copy(self)
+        for k, v in vars(self).items():
+            if isinstance(v, np.ndarray):
+                setattr(new, k, v.copy())
+        new.scenarios, new.cmd_all, new.hm_all = list(self.scenarios), list(self.cmd_all), list(self.hm_all)
+        return new
 
     # ------------------------------------------------------------------ reset
     def reset_plant(self, i: int, scenario) -> None:

@@ -82,3 +82,37 @@ def test_smoke_benchmark_with_a_user_monitor(tmp_path):
                 "wrong_lane", "latency_periods_median", "latency_ms_median", "budget_used_max", "score"):
         assert key in row
     assert row["healthy_flights"] >= 1 and 0.0 <= row["score"] <= 1.0
+
+
+def test_shared_flight_equals_one_flight_per_monitor():
+    """fly_all (one flight shared until a monitor acts, then a fork) gives exactly fly()'s outcomes."""
+    from hydro_env.env import ElevatorOMFEnv
+    from evaluate.benchmark import fly, fly_all, make_monitor, suite_scenarios
+    names = ["keep", "force_fight", "residual", "spectral", "band_amplitude"]
+    env = ElevatorOMFEnv()
+    acted = 0
+    for sc in suite_scenarios("smoke")[:8]:
+        shared = fly_all({n: make_monitor(n) for n in names}, sc, env)
+        assert list(shared) == names
+        for n in names:
+            alone = fly(make_monitor(n), sc, ElevatorOMFEnv())
+            assert shared[n] == alone, (sc.seed, n)
+            acted += alone["passivated_1"] or alone["passivated_2"]
+    assert acted > 0  # some monitor forked off the shared flight
+
+
+def test_fork_steps_like_the_original():
+    import numpy as np
+    from hydro_env.env import ElevatorOMFEnv
+    env = ElevatorOMFEnv()
+    env.reset(seed=11)
+    for _ in range(30):
+        env.step(0)
+    branch = env.fork()
+    a = [env.step(2 if k == 5 else 0) for k in range(60)]
+    b = [branch.step(2 if k == 5 else 0) for k in range(60)]
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1:4] == y[1:4] and x[4]["budget_used"] == y[4]["budget_used"]
+    env.step(1)  # stepping the original leaves the branch alone
+    assert not branch.batch.passivated_at[0, 0] >= 0
