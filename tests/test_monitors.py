@@ -61,3 +61,51 @@ def test_silent_on_healthy(monitor, seed):
     actions, info = _fly(monitor, scenario)
     assert all(a == 0 for _, a, _ in actions)
     assert info["lanes_passivated"] == (False, False)
+
+
+# ------------------------------------------------------------------ fusion: the cases the others miss
+def _loaded_scenario(lane: int, kind: str, frequency_hz: float = 1.0, amplitude: float = 0.0):
+    """4 s: a ramp to -18 deg against an opposing hinge moment of 600 in.lbf/deg (a large load shared
+    by the two lanes), OMF on ``lane`` from 1 s."""
+    from hydro_env.scenarios import Scenario
+    return Scenario.from_dict({"seed": 7, "duration_s": 4.0,
+                               "command": [{"kind": "ramp", "start_s": 0.5, "duration_s": 1.5, "level_deg": -18.0}],
+                               "hinge_moment": {"gain_inlbf_per_deg": 600.0},
+                               "omf": {"kind": kind, "lane": lane, "onset_s": 1.0, "frequency_hz": frequency_hz,
+                                       "amplitude": amplitude, "waveform": "sine", "phase_rad": 0.0}})
+
+
+@pytest.mark.parametrize("lane", [1, 2])
+def test_fusion_catches_spring_rupture_under_shared_load(lane):
+    """Left alone this spends the budget in under 1 s; |F_ff| > 1.5 |F_sum| rarely holds under the
+    shared load (force_fight and residual stay silent on it), the high-passed fight amplitude does."""
+    actions, info = _fly(monitors.BUILTIN["fusion"](), _loaded_scenario(lane, "spring_rupture"))
+    t, a, budget = next((t, a, b) for t, a, b in actions if a)
+    assert a == lane and 1.0 <= t < 1.5 and budget < 0.5
+    assert info["correct_isolation"] is True and info["budget_used"] < 1.0
+
+
+@pytest.mark.parametrize("lane", [1, 2])
+def test_fusion_isolates_a_lying_lvdt(lane):
+    """LVDT liquid 0.05 in at 10 Hz under the same load: the failed lane's LVDT wobbles (second
+    difference), its loop is the disturbed one; the vote picks it without a large fight."""
+    actions, info = _fly(monitors.BUILTIN["fusion"](), _loaded_scenario(lane, "lvdt_liquid", 10.0, 0.05))
+    t, a, _ = next((t, a, b) for t, a, b in actions if a)
+    assert a == lane and t >= 1.0
+    assert info["lanes_passivated"][lane - 1] and not info["lanes_passivated"][2 - lane]
+
+
+def test_tune_replay_is_the_flight():
+    """monitors/tune.py's replay of a recorded keep flight gives the first passivation the monitor
+    makes in its own flight (the plant and its noise are identical until an action differs)."""
+    from evaluate.benchmark import fly
+    from monitors import tune
+    healthy = ScenarioGenerator(healthy_fraction=1.0).sample(1)
+    healthy = dataclasses.replace(healthy, duration_s=4.0, command=tuple(s for s in healthy.command if s.end_s <= 4.0))
+    for sc in (_loaded_scenario(2, "spring_rupture"), healthy):
+        out = fly(monitors.BUILTIN["fusion"](), sc)
+        rep = tune.replay_outcome(monitors.BUILTIN["fusion"](), tune.record_flight(sc))
+        first = out["detection_time_s"] if out["detected"] else None
+        assert rep["time_s"] == pytest.approx(first) if first is not None else rep["time_s"] is None
+        assert rep["action"] == (2 if out["passivated_2"] else 1 if out["passivated_1"] else 0)
+        assert rep["false"] == out["false_passivation"] and rep["detected"] == out["detected"]
