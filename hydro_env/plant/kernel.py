@@ -140,9 +140,12 @@ def _derivatives(x, d, lp, gp, kin, t, hinge_moment, dx, aux):
         dx[o + L.S_LVDT] = first_order_rate(xp, x[o + L.S_LVDT], gp[L.GP_LVDT_WC])
 
 
-# inlined into every caller (numba IR): the per-sub-step call into a separate function cost ~17 %
-# of the sub-step (A/B in one process; same bits)
-derivatives = njit(cache=True, error_model="numpy", inline="always")(_derivatives)
+derivatives = njit(cache=True, error_model="numpy")(_derivatives)
+# The same body inlined (numba IR) into the Euler sub-step only: the per-sub-step call into a
+# separate function cost ~17 % of the sub-step (A/B in one process, same bits). Inlining it into
+# every caller (RK stages, recording) multiplied the cold compile time by ~10. No cache of its own:
+# it is compiled only as part of advance_frames.
+_derivatives_inlined = njit(error_model="numpy", inline="always")(_derivatives)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -357,7 +360,7 @@ def advance_frames(x, d, lp, gp, kin, fat, fat_model, theta_cmd_deg, hinge_momen
                 # chain xv' = v, v' = a, a' = jerk), so the undamped armature mode (~760 Hz) stays
                 # neutrally stable; pressures and filters are forward Euler. Written out here: a
                 # function call per sub-step measurably costs more than the step itself.
-                derivatives(x, d, lp, gp, kin, t, hm, dx, aux)
+                _derivatives_inlined(x, d, lp, gp, kin, t, hm, dx, aux)
                 for i in range(n_state):
                     x[i] += dt * dx[i]
                 for lane in range(2):
