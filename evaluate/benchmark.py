@@ -75,26 +75,30 @@ def builtin_monitors() -> dict:
     return dict(getattr(monitors, "BUILTIN", {}))
 
 
-def make_monitor(spec: str):
-    """A monitor from its built-in name, ``module:Class`` or ``policy:FILE`` (a saved SB3 policy)."""
+def monitor_class(spec: str):
+    """The class behind a monitor spec: ``keep``, a built-in name or ``module:Class``."""
     if spec == "keep":
         from monitors.base import KeepMonitor
-        return KeepMonitor()
-    if spec.startswith("policy:"):
-        from .policy import PolicyMonitor
-        return PolicyMonitor(spec[len("policy:"):])
+        return KeepMonitor
     if ":" in spec:
         mod, _, cls = spec.partition(":")
         try:
-            obj = getattr(importlib.import_module(mod), cls)
+            return getattr(importlib.import_module(mod), cls)
         except (ImportError, AttributeError) as exc:
             raise ValueError(f"cannot load monitor {spec!r}: {exc}") from exc
-        m = obj()
+    table = builtin_monitors()
+    if spec not in table:
+        raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
+    return table[spec]
+
+
+def make_monitor(spec: str):
+    """A monitor from its built-in name, ``module:Class`` or ``policy:FILE`` (a saved SB3 policy)."""
+    if spec.startswith("policy:"):
+        from .policy import PolicyMonitor
+        m = PolicyMonitor(spec[len("policy:"):])
     else:
-        table = builtin_monitors()
-        if spec not in table:
-            raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
-        m = table[spec]()
+        m = monitor_class(spec)()
     for attr in ("name", "reset", "act"):
         if not hasattr(m, attr):
             raise ValueError(f"monitor {spec!r} has no {attr!r}: a monitor needs name, reset(seed) and act(obs)")

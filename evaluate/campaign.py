@@ -138,25 +138,13 @@ def _monitors(x) -> list[dict]:
 def build_monitor(entry: Mapping[str, Any]):
     """A monitor from a normalised entry {"spec", "params"}: make_monitor(spec) without params,
     else the built-in (or module:Class) constructed with the params as keyword arguments."""
-    from .benchmark import builtin_monitors, make_monitor
+    from .benchmark import make_monitor, monitor_class
     spec, params = entry["spec"], dict(entry.get("params") or {})
     if not params:
         return make_monitor(spec)
-    import importlib
-    if spec == "keep":
-        from monitors.base import KeepMonitor
-        cls = KeepMonitor
-    elif ":" in spec:
-        mod, _, name = spec.partition(":")
-        try:
-            cls = getattr(importlib.import_module(mod), name)
-        except (ImportError, AttributeError) as exc:
-            raise ValueError(f"cannot load monitor {spec!r}: {exc}") from exc
-    else:
-        table = builtin_monitors()
-        if spec not in table:
-            raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
-        cls = table[spec]
+    if spec.startswith("policy:"):
+        raise ValueError(f"monitor {spec!r}: a saved policy takes no params, got {sorted(params)}")
+    cls = monitor_class(spec)
     try:
         return cls(**params)
     except TypeError as exc:
