@@ -50,14 +50,14 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3,
     empty = np.zeros((0, K.N_SIG))
     x, d = params.initial_state()
     fat, model = (F.kernel_rainflow_states(), F.kernel_damage_models()) if fatigue else K.NO_FATIGUE
-    K.advance_frames(x, d, params.lane, params.glob, params.kin, fat, model, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
+    K.advance_frames(x, d, params.lane, params.glob, fat, model, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)
     best = np.inf
     for _ in range(repeats):
         x, d = params.initial_state()
         if fatigue:
             fat = F.kernel_rainflow_states()
         t0 = time.perf_counter()
-        status, _rows = K.advance_frames(x, d, params.lane, params.glob, params.kin, fat, model, cmd, hm, dx, aux,
+        status, _rows = K.advance_frames(x, d, params.lane, params.glob, fat, model, cmd, hm, dx, aux,
                                          work, empty, 0, 0)
         best = min(best, time.perf_counter() - t0)
         if status >= 0:
@@ -73,7 +73,7 @@ def _make_single_env():
     return ElevatorOMFEnv()
 
 
-def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8) -> dict:
+def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8, repeats: int = 5) -> dict:
     """Simulated seconds per wall second through the Python APIs at the default decision period:
     the single env (one core), the native batch (num_envs, all cores), SB3's SubprocVecEnv over
     single envs (subproc_envs worker processes), all with action 0 (keep)."""
@@ -82,33 +82,33 @@ def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8) -> d
     out = {}
     env = ElevatorOMFEnv()
     dt_step = env.decision_frames * env.batch.frame_s
+    venv = ElevatorOMFVectorEnv(num_envs=num_envs)
     env.reset(seed=0)
     for _ in range(20):
         env.step(0)
-    best = np.inf
-    for rep in range(3):
+    venv.reset(seed=0)
+    acts = np.zeros(num_envs, dtype=np.int64)
+    for _ in range(5):
+        venv.step(acts)
+    k = max(20, steps // 10)
+    # the two measured in alternation, best of each: on a shared machine the load changes from
+    # one second to the next, and the ratio of the two is the figure of merit
+    best_env = best_vec = np.inf
+    for rep in range(repeats):
         env.reset(seed=rep)
         t0 = time.perf_counter()
         for _ in range(steps):
             _o, _r, term, trunc, _i = env.step(0)
             if term or trunc:
                 env.reset()
-        best = min(best, time.perf_counter() - t0)
-    out["env_realtime_factor"] = steps * dt_step / best
-    out["env_step_us"] = best / steps * 1e6
-    venv = ElevatorOMFVectorEnv(num_envs=num_envs)
-    venv.reset(seed=0)
-    acts = np.zeros(num_envs, dtype=np.int64)
-    for _ in range(5):
-        venv.step(acts)
-    k = max(20, steps // 10)
-    best = np.inf
-    for _ in range(3):
+        best_env = min(best_env, time.perf_counter() - t0)
         t0 = time.perf_counter()
         for _ in range(k):
             venv.step(acts)
-        best = min(best, time.perf_counter() - t0)
-    out["vector_realtime_factor"] = num_envs * k * dt_step / best
+        best_vec = min(best_vec, time.perf_counter() - t0)
+    out["env_realtime_factor"] = steps * dt_step / best_env
+    out["env_step_us"] = best_env / steps * 1e6
+    out["vector_realtime_factor"] = num_envs * k * dt_step / best_vec
     out["vector_num_envs"] = num_envs
     try:
         from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -121,10 +121,12 @@ def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8) -> d
         for _ in range(20):
             sub.step(a)
         k = max(50, steps // 4)
-        t0 = time.perf_counter()
-        for _ in range(k):
-            sub.step(a)
-        el = time.perf_counter() - t0
+        el = np.inf
+        for _ in range(3):  # best of three, as for the two above
+            t0 = time.perf_counter()
+            for _ in range(k):
+                sub.step(a)
+            el = min(el, time.perf_counter() - t0)
         sub.close()
         out["subproc_realtime_factor"] = subproc_envs * k * dt_step / el
         out["subproc_num_envs"] = subproc_envs

@@ -1,7 +1,7 @@
 """The episode machinery shared by the single and the batched environment (one copy of the logic).
 
-A ``PlantBatch`` holds N plants as stacked arrays (state, memory, lane parameters, kinematics
-tables, fatigue counters) and steps them all in one numba call: ``advance_batch`` (parallel over
+A ``PlantBatch`` holds N plants as stacked arrays (state, memory, lane parameters, fatigue
+counters) and steps them all in one numba call: ``advance_batch`` (parallel over
 plants) or ``advance_batch_serial`` for a batch of one. It turns the recorded 500 Hz frames into
 what the flight-control computer sees (observations, with sensor noise and quantisation), scores
 the fatigue damage against the exposure budget and keeps the episode bookkeeping.
@@ -71,7 +71,6 @@ class PlantBatch:
         self.x = np.zeros((n, L.N_STATE))
         self.d = np.zeros((n, L.N_DISC))
         self.lp = np.zeros((n, 2, L.N_LANE_PARAM))
-        self.kin = np.zeros((n,) + p0.kin.shape)
         self.fat = np.zeros((n,) + F.kernel_rainflow_states().shape)
         self.fat_model = F.kernel_damage_models()
         self.dx = np.zeros((n, L.N_STATE))
@@ -93,6 +92,12 @@ class PlantBatch:
         self.scenarios = [None] * n
         self.cmd_all = [None] * n
         self.hm_all = [None] * n
+        # the same series padded into (n, longest) arrays: one gather fills every plant's inputs
+        self.cmd_pad = np.zeros((n, 1))
+        self.hm_pad = np.zeros((n, 1))
+        self.omf_onset_s = np.full(n, np.inf)
+        self.omf_lane = np.zeros(n, dtype=np.int64)
+        self.last_input = np.zeros(n, dtype=np.int64)
         self.frame = np.zeros(n, dtype=np.int64)
         self.n_frames = np.zeros(n, dtype=np.int64)
         self.damage_prev = np.zeros(n)
@@ -117,7 +122,7 @@ class PlantBatch:
             raise ValueError("a scenario may only change per-actuator parameters (tolerances); the global "
                              "parameters must equal the environment's")
         x, d = p.initial_state()
-        self.x[i], self.d[i], self.lp[i], self.kin[i] = x, d, p.lane, p.kin
+        self.x[i], self.d[i], self.lp[i] = x, d, p.lane
         self.fat[i] = F.kernel_rainflow_states(self.fat.shape[2] - F.STATE_HEADER)
         omf = scenario.omf_object()
         if omf is not None:
@@ -126,6 +131,16 @@ class PlantBatch:
         self.n_frames[i] = scenario.n_frames(self.frame_s)
         self.cmd_all[i] = np.ascontiguousarray(scenario.command_deg(self.frame_s), dtype=np.float64)
         self.hm_all[i] = np.ascontiguousarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
+        n_in = len(self.cmd_all[i])
+        if n_in > self.cmd_pad.shape[1]:
+            grow = np.zeros((self.n, n_in - self.cmd_pad.shape[1]))
+            self.cmd_pad = np.concatenate([self.cmd_pad, grow], axis=1)
+            self.hm_pad = np.concatenate([self.hm_pad, grow], axis=1)
+        self.last_input[i] = n_in - 1
+        self.cmd_pad[i, :n_in] = self.cmd_all[i]
+        self.hm_pad[i, :n_in] = self.hm_all[i]
+        self.omf_onset_s[i] = np.inf if scenario.omf is None else float(scenario.omf["onset_s"])
+        self.omf_lane[i] = 0 if scenario.omf is None else int(scenario.omf["lane"])
         nz = scenario.noise
         self.noise[i] = (nz.lvdt_noise_in, nz.lvdt_quantum_in, nz.pressure_noise_psi, nz.pressure_quantum_psi,
                          nz.current_noise_ma)
@@ -157,7 +172,7 @@ class PlantBatch:
 
     def _run(self, idx: np.ndarray, frames: int) -> None:
         if frames == self.decision_frames and idx.size == self.n:
-            self._advance(self.x, self.d, self.lp, self.gp, self.kin, self.fat, self.fat_model, self.cmd, self.hm,
+            self._advance(self.x, self.d, self.lp, self.gp, self.fat, self.fat_model, self.cmd, self.hm,
                           self.dx, self.aux, self.work, self.out, self.nsub, self.status)
             bad = np.flatnonzero(self.status >= 0)
         else:  # a subset or a partial window: the same kernel on copies of those rows
@@ -165,7 +180,7 @@ class PlantBatch:
             x, d, fat = self.x[sl], self.d[sl], self.fat[sl]
             out = np.zeros((idx.size, frames, K.N_SIG))
             status = np.zeros(idx.size, dtype=np.int64)
-            K.advance_batch_serial(x, d, self.lp[sl], self.gp, self.kin[sl], fat, self.fat_model,
+            K.advance_batch_serial(x, d, self.lp[sl], self.gp, fat, self.fat_model,
                                    np.ascontiguousarray(self.cmd[sl][:, :frames]),
                                    np.ascontiguousarray(self.hm[sl][:, :frames]), self.dx[sl], self.aux[sl],
                                    self.work[sl], out, self.nsub, status)
@@ -217,8 +232,9 @@ class PlantBatch:
         ``info(i)`` / ``info_arrays()`` describe the step afterwards."""
         false_pass = self.apply_actions(actions)
         m, w = self.decision_frames, self.window_frames
-        for i in range(self.n):
-            self._fill_inputs(i, int(self.frame[i]))
+        idx = np.minimum(self.frame[:, None] + np.arange(m), self.last_input[:, None])  # _fill_inputs, all plants
+        self.cmd[:] = np.take_along_axis(self.cmd_pad, idx, axis=1)
+        self.hm[:] = np.take_along_axis(self.hm_pad, idx, axis=1)
         self._run(np.arange(self.n), m)
         observe_batch(self.out, self.d, self.noise, self.seeds, self.frame, m, self.feats)
         if m >= w:
@@ -247,8 +263,7 @@ class PlantBatch:
         """The info of every plant as arrays (gymnasium's vector info layout, masks added by the caller)."""
         t = self.frame * self.frame_s
         step_s = self.decision_frames * self.frame_s
-        onset = np.array([np.inf if sc.omf is None else float(sc.omf["onset_s"]) for sc in self.scenarios])
-        lane = np.array([0 if sc.omf is None else int(sc.omf["lane"]) for sc in self.scenarios])
+        onset, lane = self.omf_onset_s, self.omf_lane.copy()
         return {"time_s": t.astype(float), "budget_used": self.damage_now.max(axis=1) / self.budget,
                 "damage_rate_per_s": self.d_used * self.budget / step_s, "damage": self.damage_now.copy(),
                 "omf_active": t >= onset, "omf_lane": lane, "lanes_passivated": self.passivated_at >= 0,

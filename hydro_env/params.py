@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .plant import layout as L
-from .plant.surface import KINEMATICS_TABLE_POINTS, kinematics_table
+from .plant.surface import KINEMATICS_TABLE_POINTS, kinematics_table, refit_kinematics
 from .plant.valves import inverse_ramp_width
 from .plant.ehsv import pilot_stage_damping, pilot_stage_frequency_rad_s, torque_motor_gain_inlb_per_ma
 
@@ -217,7 +217,7 @@ class PlantParameters:
 
     >>> p = PlantParameters(thesis_nominal())
     >>> p.lane.shape, p.glob.shape
-    ((2, 19), (60,))
+    ((2, 20), (80,))
     """
 
     def __init__(self, values: Mapping[str, Any] | None = None, **overrides):
@@ -429,6 +429,9 @@ class PlantParameters:
                                               lane[i, L.LP_LUG_STIFFNESS], lane[i, L.LP_ACTUATOR_STIFFNESS], x0, x1, n)
                              for i in range(2)])
         g[L.GP_INV_JA] = 1.0 / g[L.GP_JA]
+        g[L.GP_INV_P_TRANSITION] = 1.0 / g[L.GP_P_TRANSITION]
+        g[L.GP_SQRT_P_TRANSITION] = math.sqrt(g[L.GP_P_TRANSITION])
+        g[L.GP_INV_FRICTION_VELOCITY] = 1.0 / g[L.GP_FRICTION_VELOCITY]
         g[L.GP_INV_SURF_INERTIA] = 1.0 / g[L.GP_SURF_INERTIA]
         g[L.GP_INV_FLUID_TAU] = 1.0 / g[L.GP_FLUID_TAU]
         ratio = v["check_valve_full_open_ratio"]
@@ -467,6 +470,7 @@ class PlantParameters:
             x[o + L.S_RETURN_P] = v["initial_return_line_pressure_psi"]
             x[o + L.S_P1] = v["initial_chamber_pressure_psi"]
             x[o + L.S_P2] = v["initial_chamber_pressure_psi"]
+            refit_kinematics(d, self.lane, i, x[o + L.S_XP])  # this frame's real kinematics (surface.py)
         return x, d
 
     @property

@@ -218,7 +218,7 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
         fat, fat_model = F.kernel_rainflow_states(), F.kernel_damage_models()
     else:
         fat, fat_model = K.NO_FATIGUE
-    status, rows = K.advance_frames(x, d, p.lane, p.glob, p.kin, fat, fat_model, cmd, hm, dx, aux, work, out,
+    status, rows = K.advance_frames(x, d, p.lane, p.glob, fat, fat_model, cmd, hm, dx, aux, work, out,
                                     decimation, 0)
     if status >= 0:
         frame = int(d[L.D_FRAME])

@@ -18,6 +18,11 @@ from hydro_env.plant.valves import check_valve_discharge_coefficient, check_valv
 K_RHO = math.sqrt(2.0 / 8.965e-5)
 
 
+def _orifice(cd, area, dp, p_tr):
+    """orifice_flow_in3_s with its precomputed sqrt(p_tr) and 1/p_tr (as layout.GP_SQRT_/GP_INV_P_TRANSITION)."""
+    return orifice_flow_in3_s(cd, area, dp, K_RHO, p_tr, math.sqrt(p_tr), 1.0 / p_tr)
+
+
 # ---------------------------------------------------------------- valves and orifices (eq 3.9, Fig 3-16)
 def test_check_valve_discharge_law():
     pc, cdm = 5.0, 0.67
@@ -40,24 +45,24 @@ def test_orifice_regularisation():
     k = cd * a * K_RHO
     # exact square-root law above the transition pressure
     for dp in (1.0, 3.0, 1450.0):
-        assert orifice_flow_in3_s(cd, a, dp, K_RHO, ptr) == pytest.approx(k * math.sqrt(dp), rel=1e-14)
-    assert orifice_flow_in3_s(cd, a, -1450.0, K_RHO, ptr) == pytest.approx(-k * math.sqrt(1450.0))  # odd
-    assert orifice_flow_in3_s(cd, a, 0.0, K_RHO, ptr) == 0.0
+        assert _orifice(cd, a, dp, ptr) == pytest.approx(k * math.sqrt(dp), rel=1e-14)
+    assert _orifice(cd, a, -1450.0, ptr) == pytest.approx(-k * math.sqrt(1450.0))  # odd
+    assert _orifice(cd, a, 0.0, ptr) == 0.0
     # finite laminar slope at zero, 1.25 k / sqrt(ptr)
     h = 1e-7
-    slope0 = (orifice_flow_in3_s(cd, a, h, K_RHO, ptr) - orifice_flow_in3_s(cd, a, -h, K_RHO, ptr)) / (2 * h)
+    slope0 = (_orifice(cd, a, h, ptr) - _orifice(cd, a, -h, ptr)) / (2 * h)
     assert slope0 == pytest.approx(1.25 * k / math.sqrt(ptr), rel=1e-6)
     # C1 at the transition: value and slope continuous
     for p_tr in (1.0, 4.0):
-        lo = orifice_flow_in3_s(cd, a, p_tr - 1e-9, K_RHO, p_tr)
-        hi = orifice_flow_in3_s(cd, a, p_tr + 1e-9, K_RHO, p_tr)
+        lo = _orifice(cd, a, p_tr - 1e-9, p_tr)
+        hi = _orifice(cd, a, p_tr + 1e-9, p_tr)
         assert lo == pytest.approx(hi, rel=1e-7)
-        s_lo = (orifice_flow_in3_s(cd, a, p_tr - 1e-6, K_RHO, p_tr) - orifice_flow_in3_s(cd, a, p_tr - 2e-6, K_RHO, p_tr)) / 1e-6
-        s_hi = (orifice_flow_in3_s(cd, a, p_tr + 2e-6, K_RHO, p_tr) - orifice_flow_in3_s(cd, a, p_tr + 1e-6, K_RHO, p_tr)) / 1e-6
+        s_lo = (_orifice(cd, a, p_tr - 1e-6, p_tr) - _orifice(cd, a, p_tr - 2e-6, p_tr)) / 1e-6
+        s_hi = (_orifice(cd, a, p_tr + 2e-6, p_tr) - _orifice(cd, a, p_tr + 1e-6, p_tr)) / 1e-6
         assert s_lo == pytest.approx(s_hi, rel=1e-4)
     # monotone in dp
     dps = np.linspace(-50, 50, 1001)
-    qs = np.array([orifice_flow_in3_s(cd, a, dp, K_RHO, ptr) for dp in dps])
+    qs = np.array([_orifice(cd, a, dp, ptr) for dp in dps])
     assert np.all(np.diff(qs) > 0)
 
 
@@ -66,7 +71,7 @@ def test_spool_lands_and_mass_balance_of_the_valve():
     assert slot_area_in2(4e-4, 5e-4, 0.25, 0.15) == 0.0
     assert slot_area_in2(1e-3, 5e-4, 0.25, 0.15) == pytest.approx(0.15 * 5e-4)
     assert slot_area_in2(1.0, 5e-4, 0.25, 0.15) == pytest.approx(0.15 * 0.25)
-    args = (5e-4, 0.25, 0.15, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4, 0.67, K_RHO, 1.0, 1.0)
+    args = (5e-4, 0.25, 0.15, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4, 0.67, K_RHO, 1.0, 1.0, 1.0, 1.0)  # p_tr, sqrt, 1/p_tr, port open
     q1, q2, qs, qt = spool_flows(0.01, 3000.0, 100.0, 1500.0, 1200.0, *args)
     assert q1 > 0 and q2 > 0  # xv > 0: Ps -> P1, P2 -> Pt
     # what enters the valve leaves it: Qs = Q1 + Qt - Q2 (Qt includes Q2 and path 5)
@@ -143,9 +148,9 @@ def test_surface_torques_equilibrium_and_series_stiffness():
 
 # ---------------------------------------------------------------- piston (eq 3.26-3.27)
 def test_friction_and_end_stops():
-    assert friction_force_lbf(1.0, 150.0, 0.005) == 150.0
-    assert friction_force_lbf(-1.0, 150.0, 0.005) == -150.0
-    assert friction_force_lbf(0.0025, 150.0, 0.005) == pytest.approx(75.0)
+    assert friction_force_lbf(1.0, 150.0, 1.0 / 0.005) == 150.0
+    assert friction_force_lbf(-1.0, 150.0, 1.0 / 0.005) == -150.0
+    assert friction_force_lbf(0.0025, 150.0, 1.0 / 0.005) == pytest.approx(75.0)
     assert end_stop_force_lbf(1.0, 0.0, 2.0, -1.5, 1e9, 0.0) == 0.0
     assert end_stop_force_lbf(2.001, 0.0, 2.0, -1.5, 1e9, 0.0) == pytest.approx(-1e6)
     assert end_stop_force_lbf(-1.501, 0.0, 2.0, -1.5, 1e9, 0.0) == pytest.approx(1e6)
@@ -208,7 +213,7 @@ def test_servo_amp_and_lvdt_in_the_loop():
     assert d[L.D_LANE0 + L.DL_LVDT_SAMPLE] == pytest.approx(1.01 * 0.1 + 0.001)
     d[L.D_LANE0 + L.DL_DAC_CURRENT] = 2.0
     d[L.D_LANE0 + L.N_LANE_DISC + L.DL_DAC_CURRENT] = -2.0
-    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, 0.0, dx, aux)
+    K.derivatives(x, d, p.lane, p.glob, 0.0, 0.0, dx, aux)
     wc = 2 * math.pi * 100.0
     assert dx[L.S_CURRENT] == pytest.approx(1.025 * 2.0 * wc)
     assert dx[L.N_LANE_STATE + L.S_CURRENT] == pytest.approx(-0.975 * 2.0 * wc)

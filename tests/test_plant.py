@@ -33,7 +33,7 @@ def test_chamber_and_line_mass_balance(seed):
         x[o + L.S_RETURN_P] = rng.uniform(0, 150)  # anti-cavitation valves may open
         x[o + L.S_P1] = rng.uniform(0, 3000)
         x[o + L.S_P2] = rng.uniform(0, 3000)
-    K.derivatives(x, d, p.lane, p.glob, p.kin, 0.0, 0.0, dx, aux)
+    K.derivatives(x, d, p.lane, p.glob, 0.0, 0.0, dx, aux)
     for lane in range(2):
         o = lane * L.N_LANE_STATE
         v1, v2 = _volumes(p, x, lane)

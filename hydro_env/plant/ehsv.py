@@ -20,6 +20,7 @@ import math
 from numba import njit
 
 from .orifice import orifice_flow_in3_s
+from .simd import select
 
 
 def torque_motor_gain_inlb_per_ma(armature_radius_in, air_gap_in, coil_turns, magnet_flux_maxwell):
@@ -54,16 +55,12 @@ def pilot_stage_jerk(theta_rad, spool_v, spool_a, r_in, kqp_over_av, whp, zhp):
 def slot_area_in2(opening_in, overlap_in, slot_length_in, slot_width_in):
     """Open area of one rectangular slot (Fig 3-28): width * clamp(opening - Xov, 0, Xlength)."""
     o = opening_in - overlap_in
-    if o <= 0.0:
-        return 0.0
-    if o > slot_length_in:
-        o = slot_length_in
-    return slot_width_in * o
+    return select(o <= 0.0, 0.0, slot_width_in * select(o > slot_length_in, slot_length_in, o))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def spool_flows(xv, ps, pt, p1, p2, overlap, slot_length, slot_width, al1, al2, al3, al4, al5,
-                cd, k_rho, p_tr, port_open):
+                cd, k_rho, p_tr, sqrt_p_tr, inv_p_tr, port_open):
     """Land flows QL1..QL5, in3/s, for spool position xv (eq 3.16-3.19 paths).
 
     ``port_open`` (1 active, 0 damped) scales the four control-port paths QL1..QL4 as the
@@ -73,11 +70,11 @@ def spool_flows(xv, ps, pt, p1, p2, overlap, slot_length, slot_width, al1, al2, 
     a_pos = slot_area_in2(xv, overlap, slot_length, slot_width)
     a_neg = slot_area_in2(-xv, overlap, slot_length, slot_width)
     cdp = cd * port_open
-    ql1 = orifice_flow_in3_s(cdp, a_pos + al1, ps - p1, k_rho, p_tr)  # Ps -> P1
-    ql2 = orifice_flow_in3_s(cdp, a_pos + al2, p2 - pt, k_rho, p_tr)  # P2 -> Pt
-    ql3 = orifice_flow_in3_s(cdp, a_neg + al3, p1 - pt, k_rho, p_tr)  # P1 -> Pt
-    ql4 = orifice_flow_in3_s(cdp, a_neg + al4, ps - p2, k_rho, p_tr)  # Ps -> P2
-    ql5 = orifice_flow_in3_s(cd, al5, ps - pt, k_rho, p_tr)  # Ps -> Pt
+    ql1 = orifice_flow_in3_s(cdp, a_pos + al1, ps - p1, k_rho, p_tr, sqrt_p_tr, inv_p_tr)  # Ps -> P1
+    ql2 = orifice_flow_in3_s(cdp, a_pos + al2, p2 - pt, k_rho, p_tr, sqrt_p_tr, inv_p_tr)  # P2 -> Pt
+    ql3 = orifice_flow_in3_s(cdp, a_neg + al3, p1 - pt, k_rho, p_tr, sqrt_p_tr, inv_p_tr)  # P1 -> Pt
+    ql4 = orifice_flow_in3_s(cdp, a_neg + al4, ps - p2, k_rho, p_tr, sqrt_p_tr, inv_p_tr)  # Ps -> P2
+    ql5 = orifice_flow_in3_s(cd, al5, ps - pt, k_rho, p_tr, sqrt_p_tr, inv_p_tr)  # Ps -> Pt
     q1 = ql1 - ql3  # eq 3.16
     q2 = ql2 - ql4  # eq 3.17
     qs = ql1 + ql4 + ql5  # eq 3.18, corrected for mass conservation

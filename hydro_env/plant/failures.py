@@ -22,7 +22,11 @@ chambers. Passivation is latched.
 """
 import math
 
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
+
+from . import layout as L
+from .simd import WIDTH, is_vector, ld, plant_value, select, view_column, with_plant_value
 
 NONE = 0
 ELECTRICAL_SOLID = 1
@@ -55,11 +59,10 @@ def wave(t_s, onset_s, freq_hz, phase_rad, waveform):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def mode_select_position(t_s, passivated_at_s, switch_time_s):
-    """Mode-select valve position m: 0 active, 1 damped (linear switching transient)."""
-    if passivated_at_s < 0.0 or t_s <= passivated_at_s:
-        return 0.0
+    """Mode-select valve position m: 0 active, 1 damped (linear switching transient). Generic (simd.py)."""
     m = (t_s - passivated_at_s) / switch_time_s
-    return 1.0 if m > 1.0 else m
+    m = select(m > 1.0, 1.0, m)
+    return select((passivated_at_s < 0.0) | (t_s <= passivated_at_s), 0.0, m)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -90,3 +93,38 @@ def lvdt_sample_with_failure(sample_in, t_s, ftype, onset_s, freq_hz, amp_in, wa
     if ftype == LVDT_LIQUID:
         return sample_in + amp_in * wave(t_s, onset_s, freq_hz, phase_rad, waveform)
     return sample_in
+
+
+def coil_current_and_feedback_spring(current_ma, feedback_spring, t_s, d, j, limit_ma):
+    """The EHSV coil current and feedback-spring rate of lane block ``j`` of d under this run's
+    failure (electrical OMF: the current; spring rupture: Kf = 0 from the onset). Generic: for a
+    block of plants (simd.py) each plant with a failure goes through the scalar laws above."""
+
+
+@overload(coil_current_and_feedback_spring, inline="always")
+def _ol_coil_current(current_ma, feedback_spring, t_s, d, j, limit_ma):
+    if isinstance(current_ma, types.Float):
+        def scalar(current_ma, feedback_spring, t_s, d, j, limit_ma):
+            ftype = ld(d, j + L.DL_FAIL_TYPE)
+            onset = ld(d, j + L.DL_FAIL_ONSET)
+            i = servo_current_with_failure(current_ma, t_s, ftype, onset, ld(d, j + L.DL_FAIL_FREQ),
+                                           ld(d, j + L.DL_FAIL_AMP), ld(d, j + L.DL_FAIL_WAVE),
+                                           ld(d, j + L.DL_FAIL_PHASE), limit_ma)
+            kf = feedback_spring
+            if ftype == SPRING_RUPTURE and t_s >= onset:
+                kf = 0.0
+            return i, kf
+        return scalar
+    if is_vector(current_ma):
+        def per_plant(current_ma, feedback_spring, t_s, d, j, limit_ma):
+            i_all = current_ma
+            kf_all = feedback_spring
+            for q in range(WIDTH):
+                col = view_column(d, q)
+                if ld(col, j + L.DL_FAIL_TYPE) != 0.0:
+                    i, kf = coil_current_and_feedback_spring(plant_value(current_ma, q), plant_value(feedback_spring, q),
+                                                             plant_value(t_s, q), col, j, limit_ma)
+                    i_all = with_plant_value(i_all, q, i)
+                    kf_all = with_plant_value(kf_all, q, kf)
+            return i_all, kf_all
+        return per_plant

@@ -70,7 +70,13 @@ DL_FAIL_AMP = 9  # mA (electrical) or in (LVDT)
 DL_FAIL_WAVE = 10  # failures.SQUARE, SINE, TRIANGLE
 DL_FAIL_PHASE = 11  # rad
 DL_PASSIVATED_AT = 12  # s, time of the (latched) passivation command; -1 while active
-N_LANE_DISC = 13
+# real kinematics (eq 3.37-3.38) of this frame: quadratics in (xp - DL_KIN_XC) refitted at the start of
+# every computer frame from the exact law of cosines (surface.refit_kinematics)
+DL_KIN_XC = 13  # in, ram position the quadratics are centred on
+DL_KIN_ANGLE = 14  # 3 coefficients: theta_p (rad)
+DL_KIN_INV_ARM = 17  # 3 coefficients: 1/arm (1/in)
+DL_KIN_STIFFNESS = 20  # 3 coefficients: lug + actuator chain stiffness (lbf.in/rad)
+N_LANE_DISC = 23
 N_DISC = D_LANE0 + 2 * N_LANE_DISC
 
 # ---------------------------------------------------------------- lane parameters
@@ -172,7 +178,10 @@ GP_SPOOL_STOP = 73  # in, spool travel to its end caps
 GP_FATIGUE_DECIMATION = 74  # sub-steps between two samples of the loads fed to the rainflow counters
 GP_VALID_P_MIN = 75  # psi: a pressure below this means the integration diverged
 GP_VALID_P_MAX = 76  # psi: ... above this
-N_GLOBAL_PARAM = 77
+GP_INV_P_TRANSITION = 77  # 1/psi, derived: the kernel multiplies instead of dividing (no divider in the hot loop)
+GP_SQRT_P_TRANSITION = 78  # sqrt(psi), derived
+GP_INV_FRICTION_VELOCITY = 79  # s/in, derived
+N_GLOBAL_PARAM = 80
 
 INTEGRATORS = ("symplectic_euler", "heun", "rk4")
 

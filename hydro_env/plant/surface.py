@@ -17,6 +17,9 @@ import math
 
 from numba import njit
 
+from . import layout as L
+from .simd import ld, ld2, select, st
+
 
 @njit(cache=True, error_model="numpy", inline="always")
 def law_of_cosines_angle_rad(length_in, hinge_distance_in, horn_radius_in):
@@ -90,11 +93,9 @@ def kinematics_lookup(tables, lane, xp_in, x_start_in, inv_spacing):
 @njit(cache=True, error_model="numpy", inline="always")
 def backlash_output(input_value, previous_output, half_width):
     """Play operator (Simulink Backlash, total dead band 2*half_width)."""
-    if input_value - previous_output > half_width:
-        return input_value - half_width
-    if input_value - previous_output < -half_width:
-        return input_value + half_width
-    return previous_output
+    gap = input_value - previous_output
+    return select(gap > half_width, input_value - half_width,
+                  select(gap < -half_width, input_value + half_width, previous_output))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -123,3 +124,51 @@ def natural_frequency_hz(kstr, kl1, kl2, inertia):
     """f_n = sqrt(Keq/I)/(2 pi), Keq = (1/Kstr + 1/(Kl1+Kl2))^-1 (eq 4.2-4.3)."""
     keq = 1.0 / (1.0 / kstr + 1.0 / (kl1 + kl2))
     return math.sqrt(keq / inertia) / (2.0 * math.pi)
+
+
+# Half-span of the three-point fit of refit_kinematics. The ram moves less than this in one 2 ms frame
+# (4 in/s at most: 0.008 in); over +-0.01 in, anywhere on the stroke, the fit's error is below 4e-9
+# rad in angle and 2e-8 relative in 1/arm and stiffness, less than the 4097-point table's
+# (kinematics_table: 5.5e-9 rad, 2.5e-8; tests/test_simd.py).
+KINEMATICS_FIT_HALF_SPAN_IN = 0.01
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _kinematics_point(xp_in, lp, lane):
+    """(theta_p, 1/arm, chain stiffness) of one actuator at ram position xp: eq 3.37-3.38 exactly."""
+    th, arm = real_kinematics(xp_in, ld2(lp, lane, L.LP_NEUTRAL_LENGTH), ld2(lp, lane, L.LP_HINGE_DISTANCE),
+                              ld2(lp, lane, L.LP_HORN_RADIUS), ld2(lp, lane, L.LP_NEUTRAL_ANGLE))
+    return th, 1.0 / arm, series_stiffness(ld2(lp, lane, L.LP_LUG_STIFFNESS), ld2(lp, lane, L.LP_ACTUATOR_STIFFNESS),
+                                           arm)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def refit_kinematics(d, lp, lane, xc_in):
+    """Fit the quadratics of lane ``lane``'s kinematics (angle, 1/arm, stiffness) through the exact
+    law of cosines (eq 3.37-3.38) at xc - h, xc, xc + h, and store them in d (layout DL_KIN_*).
+    Called once per computer frame, so the sub-steps pay two multiply-adds per curve instead of
+    an acos, a sin and two divisions (or a table gather, which does not vectorise across plants).
+    One plant: d, lp per-plant arrays or columns (block, q) of simd.py."""
+    h = KINEMATICS_FIT_HALF_SPAN_IN
+    j = L.D_LANE0 + lane * L.N_LANE_DISC
+    am, im, km = _kinematics_point(xc_in - h, lp, lane)
+    a0, i0, k0 = _kinematics_point(xc_in, lp, lane)
+    ap, ip, kp = _kinematics_point(xc_in + h, lp, lane)
+    st(d, j + L.DL_KIN_XC, xc_in)
+    for base, ym, y0, yp in ((L.DL_KIN_ANGLE, am, a0, ap), (L.DL_KIN_INV_ARM, im, i0, ip),
+                             (L.DL_KIN_STIFFNESS, km, k0, kp)):
+        st(d, j + base, y0)
+        st(d, j + base + 1, (yp - ym) * (0.5 / h))
+        st(d, j + base + 2, (yp - 2.0 * y0 + ym) * (0.5 / (h * h)))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def kinematics_at(d, lane, xp_in):
+    """(theta_p rad, 1/arm 1/in, chain stiffness lbf.in/rad) of lane ``lane`` at ram position xp,
+    from this frame's quadratics (refit_kinematics). Generic: one plant or a block (simd.py)."""
+    j = L.D_LANE0 + lane * L.N_LANE_DISC
+    e = xp_in - ld(d, j + L.DL_KIN_XC)
+    th = ld(d, j + L.DL_KIN_ANGLE) + e * (ld(d, j + L.DL_KIN_ANGLE + 1) + e * ld(d, j + L.DL_KIN_ANGLE + 2))
+    ia = ld(d, j + L.DL_KIN_INV_ARM) + e * (ld(d, j + L.DL_KIN_INV_ARM + 1) + e * ld(d, j + L.DL_KIN_INV_ARM + 2))
+    k = ld(d, j + L.DL_KIN_STIFFNESS) + e * (ld(d, j + L.DL_KIN_STIFFNESS + 1) + e * ld(d, j + L.DL_KIN_STIFFNESS + 2))
+    return th, ia, k

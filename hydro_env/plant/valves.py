@@ -5,9 +5,9 @@ exceeds the cracking pressure; the discharge coefficient rises linearly from 0 a
 Cd_max (0.67) at dp = ratio * P_crack (ratio = 2 in the thesis), then eq 3.9. No reverse flow.
 Cd = 0 at cracking makes the flow continuous, so no regularisation is needed.
 """
-import math
-
 from numba import njit
+
+from .simd import any_plant, select, splat, vabs, vsqrt
 
 
 def inverse_ramp_width(p_crack_psi, full_open_ratio):
@@ -18,23 +18,24 @@ def inverse_ramp_width(p_crack_psi, full_open_ratio):
 @njit(cache=True, error_model="numpy", inline="always")
 def check_valve_discharge_coefficient(dp_psi, p_crack_psi, cd_max, inv_ramp_width):
     """Variable discharge coefficient of Fig 3-16 (inv_ramp_width from inverse_ramp_width)."""
-    if dp_psi <= p_crack_psi:
-        return 0.0
     frac = (dp_psi - p_crack_psi) * inv_ramp_width
-    if frac > 1.0:
-        frac = 1.0
-    return cd_max * frac
+    return select(dp_psi <= p_crack_psi, 0.0, cd_max * select(frac > 1.0, 1.0, frac))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def check_valve_flow_in3_s(area_in2, p_up_psi, p_down_psi, p_crack_psi, cd_max, inv_ramp_width,
                            sqrt_2_over_rho):
-    """Flow from p_up to p_down through a check valve, in3/s (eq 3.9 with Fig 3-16's Cd)."""
+    """Flow from p_up to p_down through a check valve, in3/s (eq 3.9 with Fig 3-16's Cd).
+
+    Skips the square root when the valve is shut in every plant it runs on (simd.any_plant): the
+    anti-cavitation valves are shut almost always."""
     dp = p_up_psi - p_down_psi
-    cd = check_valve_discharge_coefficient(dp, p_crack_psi, cd_max, inv_ramp_width)
-    if cd == 0.0:
-        return 0.0
-    return cd * area_in2 * sqrt_2_over_rho * math.sqrt(dp)
+    is_open = dp > p_crack_psi
+    q = splat(dp, 0.0)
+    if any_plant(is_open):
+        cd = check_valve_discharge_coefficient(dp, p_crack_psi, cd_max, inv_ramp_width)
+        q = select(is_open, cd * area_in2 * sqrt_2_over_rho * vsqrt(vabs(dp)), 0.0)
+    return q
 
 
 @njit(cache=True, error_model="numpy", inline="always")
