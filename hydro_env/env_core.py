@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import fatigue as F
 from .observe import N_NOISE, observe_batch
@@ -50,6 +51,17 @@ def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGH
     """Miner damage an OMF may cause in ``exposure_s``: the flight's 10 % (thesis 4.3.1, scatter
     factor 4 in the damage) pro-rated to the exposure window."""
     return flight_budget * exposure_s / flight_time_s
+
+
+@njit(cache=True)
+def _gather_inputs(cmd_pad, hm_pad, frame, last, cmd, hm):
+    """PlantBatch._fill_inputs for every plant: the next decision period's command and hinge moment
+    (each series held at its last value past its end)."""
+    for i in range(cmd.shape[0]):
+        for k in range(cmd.shape[1]):
+            j = min(frame[i] + k, last[i])
+            cmd[i, k] = cmd_pad[i, j]
+            hm[i, k] = hm_pad[i, j]
 
 
 class PlantBatch:
@@ -232,9 +244,7 @@ class PlantBatch:
         ``info(i)`` / ``info_arrays()`` describe the step afterwards."""
         false_pass = self.apply_actions(actions)
         m, w = self.decision_frames, self.window_frames
-        idx = np.minimum(self.frame[:, None] + np.arange(m), self.last_input[:, None])  # _fill_inputs, all plants
-        self.cmd[:] = np.take_along_axis(self.cmd_pad, idx, axis=1)
-        self.hm[:] = np.take_along_axis(self.hm_pad, idx, axis=1)
+        _gather_inputs(self.cmd_pad, self.hm_pad, self.frame, self.last_input, self.cmd, self.hm)
         self._run(np.arange(self.n), m)
         observe_batch(self.out, self.d, self.noise, self.seeds, self.frame, m, self.feats)
         if m >= w:
