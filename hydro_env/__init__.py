@@ -1,4 +1,8 @@
 """hydro-omf: a twin electro-hydraulic actuator elevator (Constantino, ITA 2010) for OMF monitoring."""
+from . import _numba_cache
+
+_numba_cache.install()  # before any compiled function is defined: the cache follows the whole package
+
 from .params import (PlantParameters, calibrated, parameter_set, thesis_force_fight,  # noqa: F401
                      thesis_nominal)
 from .simulate import OMF, SIGNALS, PlantDivergedError, SimulationResult, simulate  # noqa: F401
