@@ -167,6 +167,8 @@ class ElevatorOMFEnv(gym.Env):
 
 def _check_action(action) -> int:
     """A single integer action in {0, 1, 2}; anything else raises a ValueError saying what is allowed."""
+    if isinstance(action, (int, np.integer)) and not isinstance(action, bool) and 0 <= action <= 2:
+        return int(action)  # the common case, without numpy's overhead
     a = np.asarray(action)
     if a.size != 1 or not (np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_):
         raise ValueError(f"action must be one integer in {{0, 1, 2}} (keep, passivate actuator 1, passivate "

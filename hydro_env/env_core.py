@@ -64,6 +64,29 @@ def _gather_inputs(cmd_pad, hm_pad, frame, last, cmd, hm):
             hm[i, k] = hm_pad[i, j]
 
 
+@njit(cache=True)
+def _score(damage_now, damage_prev, budget, passivated_at, false_pass, frame, n_frames, w_damage, w_false,
+           w_structure, w_surface, d_used, terms, rewards, terminated, truncated):
+    """The step's reward terms (module doc of env.py, "Rewards") and episode ends, per plant:
+    damage spent this step in units of the budget, a false passivation, the budget spent
+    (structure), both lanes passivated (surface lost)."""
+    for i in range(damage_now.shape[0]):
+        damage = damage_now[i, 0]
+        for r in range(1, damage_now.shape[1]):
+            damage = max(damage, damage_now[i, r])
+        d_used[i] = (damage - damage_prev[i]) / budget
+        damage_prev[i] = damage
+        spent = damage / budget >= 1.0
+        both = passivated_at[i, 0] >= 0.0 and passivated_at[i, 1] >= 0.0
+        terms[i, 0] = -w_damage * d_used[i]
+        terms[i, 1] = -w_false * (1.0 if false_pass[i] else 0.0)
+        terms[i, 2] = -w_structure * (1.0 if spent else 0.0)
+        terms[i, 3] = -w_surface * (1.0 if both else 0.0)
+        rewards[i] = terms[i, 0] + terms[i, 1] + terms[i, 2] + terms[i, 3]
+        terminated[i] = spent or both
+        truncated[i] = not terminated[i] and frame[i] >= n_frames[i]
+
+
 class PlantBatch:
     """N plants stepped together; plant i is reset with its own scenario."""
 
@@ -253,20 +276,13 @@ class PlantBatch:
             self.history[:] = np.concatenate([self.history[:, m:], self.feats], axis=1)
         self.frame += m
         F.damage_with_residue(self.fat, self.fat_model, self._fat_scratch, self.damage_now)
-        damage = self.damage_now.max(axis=1)
-        used = damage / self.budget
-        self.d_used[:] = (damage - self.damage_prev) / self.budget
-        self.damage_prev[:] = damage
-        both = np.all(self.passivated_at >= 0, axis=1)
-        spent = used >= 1.0
         rc = self.reward_cfg
-        self.terms[:, 0] = -rc.damage_weight * self.d_used
-        self.terms[:, 1] = -rc.false_passivation_penalty * false_pass
-        self.terms[:, 2] = -rc.structure_penalty * spent
-        self.terms[:, 3] = -rc.surface_lost_penalty * both
-        rewards = self.terms.sum(axis=1)
-        terminated = spent | both
-        truncated = ~terminated & (self.frame >= self.n_frames)
+        rewards = np.empty(self.n)
+        terminated = np.empty(self.n, dtype=np.bool_)
+        truncated = np.empty(self.n, dtype=np.bool_)
+        _score(self.damage_now, self.damage_prev, self.budget, self.passivated_at, false_pass, self.frame,
+               self.n_frames, rc.damage_weight, rc.false_passivation_penalty, rc.structure_penalty,
+               rc.surface_lost_penalty, self.d_used, self.terms, rewards, terminated, truncated)
         return rewards, terminated, truncated
 
     def info_arrays(self) -> dict:
