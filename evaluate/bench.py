@@ -90,10 +90,21 @@ def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8, repe
     acts = np.zeros(num_envs, dtype=np.int64)
     for _ in range(5):
         venv.step(acts)
-    k = max(20, steps // 10)
-    # the two measured in alternation, best of each: on a shared machine the load changes from
-    # one second to the next, and the ratio of the two is the figure of merit
-    best_env = best_vec = np.inf
+    try:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+    except ImportError:  # the train extra is not installed
+        sub = None
+    else:
+        sub = SubprocVecEnv([_make_single_env for _ in range(subproc_envs)])
+        sub.reset()
+        sub_acts = np.zeros(subproc_envs, dtype=np.int64)
+        for _ in range(20):
+            sub.step(sub_acts)
+    k_vec = max(20, steps // 10)
+    k_sub = max(50, steps // 4)
+    # the three measured in alternation, best of each: on a shared machine the load changes from
+    # one second to the next, and the ratios are the figures of merit
+    best_env = best_vec = best_sub = np.inf
     for rep in range(repeats):
         env.reset(seed=rep)
         t0 = time.perf_counter()
@@ -103,32 +114,23 @@ def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8, repe
                 env.reset()
         best_env = min(best_env, time.perf_counter() - t0)
         t0 = time.perf_counter()
-        for _ in range(k):
+        for _ in range(k_vec):
             venv.step(acts)
         best_vec = min(best_vec, time.perf_counter() - t0)
+        if sub is not None:
+            t0 = time.perf_counter()
+            for _ in range(k_sub):
+                sub.step(sub_acts)
+            best_sub = min(best_sub, time.perf_counter() - t0)
     out["env_realtime_factor"] = steps * dt_step / best_env
     out["env_step_us"] = best_env / steps * 1e6
-    out["vector_realtime_factor"] = num_envs * k * dt_step / best_vec
+    out["vector_realtime_factor"] = num_envs * k_vec * dt_step / best_vec
     out["vector_num_envs"] = num_envs
-    try:
-        from stable_baselines3.common.vec_env import SubprocVecEnv
-    except ImportError:  # the train extra is not installed
+    if sub is None:
         out["subproc_realtime_factor"] = None
     else:
-        sub = SubprocVecEnv([_make_single_env for _ in range(subproc_envs)])
-        sub.reset()
-        a = np.zeros(subproc_envs, dtype=np.int64)
-        for _ in range(20):
-            sub.step(a)
-        k = max(50, steps // 4)
-        el = np.inf
-        for _ in range(3):  # best of three, as for the two above
-            t0 = time.perf_counter()
-            for _ in range(k):
-                sub.step(a)
-            el = min(el, time.perf_counter() - t0)
         sub.close()
-        out["subproc_realtime_factor"] = subproc_envs * k * dt_step / el
+        out["subproc_realtime_factor"] = subproc_envs * k_sub * dt_step / best_sub
         out["subproc_num_envs"] = subproc_envs
     return out
 
@@ -145,6 +147,9 @@ def run(seconds: float = 5.0) -> dict:
     res["omf_sweep_208_freqs_s"] = time.perf_counter() - t0
     res["omf_sweep_jobs"] = os.cpu_count()
     res.update(env_speed())
+    res["vector_over_env"] = res["vector_realtime_factor"] / res["env_realtime_factor"]
+    if res["subproc_realtime_factor"] is not None:
+        res["vector_over_subproc"] = res["vector_realtime_factor"] / res["subproc_realtime_factor"]
     with tempfile.TemporaryDirectory() as cache:
         res["jit_cold_start_s"] = _start_time(cache)
         res["jit_warm_start_s"] = min(_start_time(cache) for _ in range(3))
@@ -164,11 +169,13 @@ def main(json_path: str | None = None, seconds: float = 5.0) -> int:
           f"{res['omf_sweep_jobs']} workers)")
     print(f"env_realtime_factor   {res['env_realtime_factor']:8.1f} x    (single env, one core, "
           f"{res['env_step_us']:.0f} us per 20 ms step; target >= 50)")
+    vs_env = res["vector_realtime_factor"] / res["env_realtime_factor"]
     print(f"vector_realtime_factor{res['vector_realtime_factor']:8.1f} x    (native batch of {res['vector_num_envs']}, "
-          f"all cores; target >= 4x env)")
+          f"all cores: {vs_env:.1f}x the single env; target >= 4x)")
     if res["subproc_realtime_factor"] is not None:
+        vs_sub = res["vector_realtime_factor"] / res["subproc_realtime_factor"]
         print(f"subproc_realtime_factor{res['subproc_realtime_factor']:7.1f} x    (SB3 SubprocVecEnv, "
-              f"{res['subproc_num_envs']} workers; target: batch >= 5x this)")
+              f"{res['subproc_num_envs']} workers: the batch is {vs_sub:.1f}x this; target >= 5x)")
     print(f"jit_cold_start_s      {res['jit_cold_start_s']:8.2f} s")
     print(f"jit_warm_start_s      {res['jit_warm_start_s']:8.2f} s    (target <= 1)")
     if json_path:
