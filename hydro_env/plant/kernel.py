@@ -557,6 +557,12 @@ def _copy_into_block(x, d, lp, ws, q, r_d, r_lp):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _block_workspaces(n_plants, gp):
+    """One (block_workspace_rows, 8) workspace per block of 8 plants, zeroed (once per call)."""
+    return np.zeros(((n_plants + WIDTH - 1) // WIDTH, block_workspace_rows(gp), WIDTH))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _blockable(gp, out, decimation):
     """The block kernel covers the default set-up: symplectic Euler, one recorded row per frame."""
     return ld(gp, L.GP_INTEGRATOR) == 0.0 and (out.shape[1] == 0 or decimation == int(ld(gp, L.GP_SUBSTEPS)))
@@ -569,9 +575,8 @@ def advance_batch(x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, out, dec
     of a batch gives the same bits as the same plant alone (tests/test_env.py). Other integrators
     or recording rates run plant by plant (advance_frames)."""
     if _blockable(gp, out, decimation):
-        n_blocks = (x.shape[0] + WIDTH - 1) // WIDTH
-        ws = np.zeros((n_blocks, block_workspace_rows(gp), WIDTH))
-        for b in prange(n_blocks):
+        ws = _block_workspaces(x.shape[0], gp)
+        for b in prange(ws.shape[0]):
             _advance_block(b, x, d, lp, gp, fat, fat_model, cmd, hm, out, status, ws[b])
     else:
         for i in prange(x.shape[0]):
@@ -586,9 +591,8 @@ def advance_batch_serial(x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, o
     uses them, so that both give the same bits. A separate function, not a second compile of the
     same one: numba's cache would give both the same entry."""
     if _blockable(gp, out, decimation) and x.shape[0] > 1:
-        n_blocks = (x.shape[0] + WIDTH - 1) // WIDTH
-        ws = np.zeros((n_blocks, block_workspace_rows(gp), WIDTH))
-        for b in range(n_blocks):
+        ws = _block_workspaces(x.shape[0], gp)
+        for b in range(ws.shape[0]):
             _advance_block(b, x, d, lp, gp, fat, fat_model, cmd, hm, out, status, ws[b])
     else:
         for i in range(x.shape[0]):
