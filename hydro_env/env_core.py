@@ -55,7 +55,7 @@ def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGH
 
 @njit(cache=True)
 def _gather_inputs(cmd_pad, hm_pad, frame, last, cmd, hm):
-    """PlantBatch._fill_inputs for every plant: the next decision period's command and hinge moment
+    """The next decision period's command and hinge moment of every plant
     (each series held at its last value past its end)."""
     for i in range(cmd.shape[0]):
         for k in range(cmd.shape[1]):
@@ -125,9 +125,8 @@ class PlantBatch:
         self._fat_scratch = np.zeros(self.fat.shape[2])
         # episode bookkeeping
         self.scenarios = [None] * n
-        self.cmd_all = [None] * n
-        self.hm_all = [None] * n
-        # the same series padded into (n, longest) arrays: one gather fills every plant's inputs
+        # each plant's command and hinge-moment series, padded into (n, longest) arrays: one gather
+        # fills every plant's inputs; last_input[i] is the last frame of plant i's series
         self.cmd_pad = np.zeros((n, 1))
         self.hm_pad = np.zeros((n, 1))
         self.omf_onset_s = np.full(n, np.inf)
@@ -140,13 +139,13 @@ class PlantBatch:
         self.detection_time = np.full(n, np.nan)
 
     def fork(self) -> "PlantBatch":
-        """An independent copy in the current state (every array copied; scenarios and their input
-        series shared, they are never written): a branch that steps on without touching this one."""
+        """An independent copy in the current state (every array copied; scenarios shared, they are
+        never written): a branch that steps on without touching this one."""
         new = copy.copy(self)
         for k, v in vars(self).items():
             if isinstance(v, np.ndarray):
                 setattr(new, k, v.copy())
-        new.scenarios, new.cmd_all, new.hm_all = list(self.scenarios), list(self.cmd_all), list(self.hm_all)
+        new.scenarios = list(self.scenarios)
         return new
 
     # ------------------------------------------------------------------ reset
@@ -164,16 +163,16 @@ class PlantBatch:
             omf.write(self.d[i])
         self.scenarios[i] = scenario
         self.n_frames[i] = scenario.n_frames(self.frame_s)
-        self.cmd_all[i] = np.ascontiguousarray(scenario.command_deg(self.frame_s), dtype=np.float64)
-        self.hm_all[i] = np.ascontiguousarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
-        n_in = len(self.cmd_all[i])
+        cmd = np.asarray(scenario.command_deg(self.frame_s), dtype=np.float64)
+        hm = np.asarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
+        n_in = len(cmd)
         if n_in > self.cmd_pad.shape[1]:
             grow = np.zeros((self.n, n_in - self.cmd_pad.shape[1]))
             self.cmd_pad = np.concatenate([self.cmd_pad, grow], axis=1)
             self.hm_pad = np.concatenate([self.hm_pad, grow], axis=1)
         self.last_input[i] = n_in - 1
-        self.cmd_pad[i, :n_in] = self.cmd_all[i]
-        self.hm_pad[i, :n_in] = self.hm_all[i]
+        self.cmd_pad[i, :n_in] = cmd
+        self.hm_pad[i, :n_in] = hm
         self.omf_onset_s[i] = np.inf if scenario.omf is None else float(scenario.omf["onset_s"])
         self.omf_lane[i] = 0 if scenario.omf is None else int(scenario.omf["lane"])
         nz = scenario.noise
@@ -189,7 +188,7 @@ class PlantBatch:
         self.detection_time[i] = np.nan
         self.history[i] = 0.0
         # one computer frame of history before the first decision: the window starts filled with it
-        self._fill_inputs(i, 0)
+        self._fill_inputs(i)  # frame 0
         self._run(np.array([i]), frames=1)
         feat = np.zeros((1, 1, N_FEATURES))
         sl = slice(i, i + 1)
@@ -198,12 +197,11 @@ class PlantBatch:
         self.frame[i] = 1
 
     # ------------------------------------------------------------------ stepping
-    def _fill_inputs(self, i: int, start: int) -> None:
-        n = self.decision_frames
-        c, h = self.cmd_all[i], self.hm_all[i]
-        idx = np.minimum(np.arange(start, start + n), len(c) - 1)
-        self.cmd[i] = c[idx]
-        self.hm[i] = h[idx]
+    def _fill_inputs(self, i: int) -> None:
+        """Plant i's inputs for its next decision period (from its current frame)."""
+        sl = slice(i, i + 1)
+        _gather_inputs(self.cmd_pad[sl], self.hm_pad[sl], self.frame[sl], self.last_input[sl], self.cmd[sl],
+                       self.hm[sl])
 
     def _run(self, idx: np.ndarray, frames: int) -> None:
         if frames == self.decision_frames and idx.size == self.n:

@@ -562,6 +562,14 @@ def _block_workspaces(n_plants, gp):
     return np.zeros(((n_plants + WIDTH - 1) // WIDTH, block_workspace_rows(gp), WIDTH))
 
 
+@njit(cache=True, error_model="numpy")
+def _advance_plant(i, x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, out, decimation, status):
+    """Plant i of a batch on its own (advance_frames); its status into status[i]."""
+    s, _rows = advance_frames(x[i], d[i], lp[i], gp, fat[i], fat_model, cmd[i], hm[i], dx[i], aux[i], work[i], out[i],
+                              decimation, 0)
+    status[i] = s
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _blockable(gp, out, decimation):
     """The block kernel covers the default set-up: symplectic Euler, one recorded row per frame."""
@@ -580,9 +588,7 @@ def advance_batch(x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, out, dec
             _advance_block(b, x, d, lp, gp, fat, fat_model, cmd, hm, out, status, ws[b])
     else:
         for i in prange(x.shape[0]):
-            s, _rows = advance_frames(x[i], d[i], lp[i], gp, fat[i], fat_model, cmd[i], hm[i], dx[i], aux[i],
-                                      work[i], out[i], decimation, 0)
-            status[i] = s
+            _advance_plant(i, x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, out, decimation, status)
 
 
 @njit(cache=True, error_model="numpy")
@@ -596,6 +602,4 @@ def advance_batch_serial(x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, o
             _advance_block(b, x, d, lp, gp, fat, fat_model, cmd, hm, out, status, ws[b])
     else:
         for i in range(x.shape[0]):
-            s, _rows = advance_frames(x[i], d[i], lp[i], gp, fat[i], fat_model, cmd[i], hm[i], dx[i], aux[i],
-                                      work[i], out[i], decimation, 0)
-            status[i] = s
+            _advance_plant(i, x, d, lp, gp, fat, fat_model, cmd, hm, dx, aux, work, out, decimation, status)
