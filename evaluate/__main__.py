@@ -3,8 +3,15 @@
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
 """
-import argparse
-import sys
+import os
+
+# The benchmark parallelises over processes (one flight per core); BLAS threads inside each only fight
+# for the same cores: a learned monitor's small matrix products ran ~6x slower with OpenBLAS's default
+# threads on 2 busy cores. Set before numpy loads; a user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
 
 
 def build_parser():
@@ -24,9 +31,10 @@ def build_parser():
     dm.add_argument("--json", metavar="FILE")
     dm.add_argument("--jobs", type=int, default=None)
     bm = sub.add_parser("benchmark", help="score monitors / policies on a fixed scenario suite")
-    bm.add_argument("--suite", default="dev", help="smoke | dev | test | sweep")
+    bm.add_argument("--suite", default="dev", help="smoke | dev | test | large | stress_dev | stress | sweep")
     bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated")
-    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors")
+    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) or a learned detector folder "
+                                                     "(detector.json + .npz) to score beside the monitors")
     bm.add_argument("--json", metavar="FILE")
     bm.add_argument("--csv", metavar="FILE")
     bm.add_argument("--plots", metavar="DIR")
@@ -92,9 +100,18 @@ def shipped_policy():
     return found[0] if rel.startswith("..") else rel
 
 
+def shipped_detectors() -> list[str]:
+    """The learned detectors the repo ships (policies/<name>/detector.json): numpy only, always scored."""
+    import glob
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    found = sorted(os.path.dirname(p) for p in glob.glob(os.path.join(root, "policies", "*", "detector.json")))
+    return [os.path.relpath(p) if not os.path.relpath(p).startswith("..") else p for p in found]
+
+
 def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
-    """The main job: validation rows and figures, then the benchmark of every built-in monitor (and of
-    the shipped trained policy, when the train extra is installed)."""
+    """The main job: validation rows and figures, then the benchmark of every built-in monitor, the
+    shipped learned detectors and the shipped SB3 policy (when the train extra is installed)."""
     import os
     import time
 
@@ -103,7 +120,9 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
     vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs)
-    bmmain(suite, "all", shipped_policy(), os.path.join(out_dir, "results.json"),
+    from .benchmark import monitor_specs
+    specs = ",".join(monitor_specs("all") + [f"policy:{p}" for p in shipped_detectors()])
+    bmmain(suite, specs, shipped_policy(), os.path.join(out_dir, "results.json"),
            os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs)
     print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
     return 0

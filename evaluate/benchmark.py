@@ -20,14 +20,22 @@ import numpy as np
 
 from hydro_env.scenarios import Scenario, ScenarioGenerator
 
-SUITES = ("smoke", "dev", "test", "sweep")
+SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
 
 
 # ------------------------------------------------------------------ suites
 def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 200), test
-    (held-out seeds of the same generator, 200), sweep (frequency x amplitude grid per OMF type)."""
+    (held-out seeds of the same generator, 200), large (1,000 more held-out seeds of it), stress_dev
+    / stress (the envelope families of evaluate/stress.py, 850 / 1,700 flights; tune on stress_dev
+    only), sweep (frequency x amplitude grid per OMF type). ``n`` takes the first n (not for sweep)."""
+    if name in ("stress", "stress_dev"):
+        from .stress import stress_scenarios
+        out = stress_scenarios(name, 1.0 if name == "stress" else 0.5)
+        return out[:n] if n else out
+    if name == "large":
+        return ScenarioGenerator().suite("large", n or 1000)
     if name == "smoke":
         return ScenarioGenerator(**SMOKE_GENERATOR).suite("smoke", n or 12)
     if name == "dev":
@@ -42,6 +50,9 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
 SWEEP_FREQS_HZ = (0.3, 1.0, 3.0, 10.0, 30.0, 55.0, 80.0)
 SWEEP_AMPLITUDES = {"electrical_solid": (100.0,), "electrical_liquid": (1.0, 4.0, 8.0),
                     "lvdt_solid": (0.01, 0.05, 0.2), "lvdt_liquid": (0.01, 0.05, 0.2)}
+# small liquid currents (a failing valve, not damaging), appended after the spring rupture so that the
+# rows above keep their seeds: the smallest liquid current a monitor detects
+SWEEP_SMALL_LIQUID_MA = (0.1, 0.2, 0.3, 0.5)
 
 
 def sweep_scenarios() -> list[Scenario]:
@@ -59,6 +70,13 @@ def sweep_scenarios() -> list[Scenario]:
     out.append(Scenario.from_dict({"seed": 10_000 + k, "duration_s": 10.0, "omf": {
         "kind": "spring_rupture", "lane": 1, "onset_s": 2.0, "frequency_hz": 1.0, "amplitude": 0.0,
         "waveform": "square", "phase_rad": 0.0}}))
+    k += 1
+    for amp in SWEEP_SMALL_LIQUID_MA:
+        for f in SWEEP_FREQS_HZ:
+            out.append(Scenario.from_dict({"seed": 10_000 + k, "duration_s": 10.0, "omf": {
+                "kind": "electrical_liquid", "lane": 1, "onset_s": 2.0, "frequency_hz": f, "amplitude": amp,
+                "waveform": "sine", "phase_rad": 0.0}}))
+            k += 1
     return out
 
 
@@ -95,8 +113,13 @@ def monitor_class(spec: str):
 def make_monitor(spec: str):
     """A monitor from its built-in name, ``module:Class`` or ``policy:FILE`` (a saved SB3 policy)."""
     if spec.startswith("policy:"):
-        from .policy import PolicyMonitor
-        m = PolicyMonitor(spec[len("policy:"):])
+        from monitors.learned import LearnedMonitor, is_detector
+        path = spec[len("policy:"):]
+        if is_detector(path):  # a learned detector: JSON + npz, numpy only
+            m = LearnedMonitor(path)
+        else:
+            from .policy import PolicyMonitor
+            m = PolicyMonitor(path)
     else:
         m = monitor_class(spec)()
     for attr in ("name", "reset", "act"):
@@ -246,8 +269,23 @@ def _pct(values, q):
     return float(np.percentile(values, q)) if len(values) else math.nan
 
 
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> list:
+    """Wilson score interval [lo, hi] of a proportion k / n (95 % by default); [nan, nan] for n = 0."""
+    if n <= 0:
+        return [math.nan, math.nan]
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return [0.0 if k == 0 else max(0.0, mid - half), 1.0 if k == n else min(1.0, mid + half)]
+
+
+SMALL_LIQUID_MA = (0.5, 2.0)  # liquid current failures not damaging but a failing valve's sign
+
+
 def metrics(outcomes: list[dict]) -> dict:
-    """Leaderboard metrics of one monitor's outcomes (docs/benchmark.md)."""
+    """Leaderboard metrics of one monitor's outcomes (docs/benchmark.md); ``*_ci95`` are Wilson 95 %
+    intervals of the rate beside them."""
     omf = [o for o in outcomes if o["kind"] is not None]
     healthy = [o for o in outcomes if o["kind"] is None]
     damaging = [o for o in omf if o["damaging"]]
@@ -268,13 +306,27 @@ def metrics(outcomes: list[dict]) -> dict:
             per_flight.append(0.0)
         else:
             per_flight.append(1.0 - min(o["budget_used"], 1.0))
+    def isolated(o):
+        return o["detected"] and not o["wrong_lane"]
+
+    liquid = [o for o in omf if o["kind"] == "electrical_liquid"]
+    small = [o for o in liquid if SMALL_LIQUID_MA[0] <= o["amplitude"] <= SMALL_LIQUID_MA[1]]
+    small_ok = [o for o in small if isolated(o)]
+    liquid_ok = [o["amplitude"] for o in liquid if isolated(o)]
+    wrong = int(sum(o["wrong_lane"] for o in omf))
     return {
         "damaging_detected": len(caught), "damaging_total": len(damaging),
+        "damaging_detected_ci95": wilson_interval(len(caught), len(damaging)),
+        "false_passivation_ci95": wilson_interval(int(fp), len(healthy)),
+        "wrong_lane_ci95": wilson_interval(wrong, len(omf)),
+        "small_liquid_isolated": len(small_ok), "small_liquid_total": len(small),
+        "small_liquid_isolated_ci95": wilson_interval(len(small_ok), len(small)),
+        "liquid_min_detected_ma": float(min(liquid_ok)) if liquid_ok else math.nan,
         "omf_detected": len(det), "omf_total": len(omf),
         "false_passivations": int(fp), "healthy_flights": len(healthy),
         "false_passivations_per_flight_hour": fp / hours if hours > 0 else math.nan,
         "early_passivations": int(sum(o["early_passivation"] for o in omf)),
-        "wrong_lane": int(sum(o["wrong_lane"] for o in omf)),
+        "wrong_lane": wrong,
         "latency_ms_median": 1e3 * _pct(lat_s, 50), "latency_ms_p95": 1e3 * _pct(lat_s, 95),
         "latency_periods_median": _pct(lat_periods, 50), "latency_periods_p95": _pct(lat_periods, 95),
         "budget_used_median": _pct(budget, 50), "budget_used_p95": _pct(budget, 95),

@@ -1,5 +1,7 @@
 """``python -m train --algo ppo|recurrent-ppo|dqn [--config FILE] [--total-steps N] [--n-envs N] [--seed S]
-[--out DIR] [--resume CHECKPOINT]``: train an OMF detection policy (docs/training.md)."""
+[--out DIR] [--resume CHECKPOINT]``: train an OMF detection policy with RL (docs/training.md);
+``python -m train --algo supervised|bc|dagger [--teacher NAME] [--minutes M] --out DIR``: a learned
+detector from labelled flights (train/supervised.py, docs/learned_monitors.md)."""
 from __future__ import annotations
 
 import os
@@ -17,7 +19,8 @@ from .config import ALGOS, ConfigError  # noqa: E402
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
-    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume)")
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger "
+                                   "(a learned detector: python -m train --algo supervised --help)")
     ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
     ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
     ap.add_argument("--n-envs", type=int, metavar="N", help="plants in the batched env (overrides n_envs)")
@@ -38,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    from .supervised import LEARNED_ALGOS
+    algo = next((argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--algo"),
+                next((a.split("=", 1)[1] for a in argv if a.startswith("--algo=")), None))
+    if algo in LEARNED_ALGOS:  # learned detectors from labelled flights (train/supervised.py)
+        from .supervised import main as learned_main
+        return learned_main(argv)
     args = build_parser().parse_args(argv)
     from .trainer import train
     try:

@@ -1,0 +1,93 @@
+"""Stress suites: the flight envelope beyond the default generator, family by family.
+
+The default generator (``ScenarioGenerator()``, suites ``dev`` / ``test`` / ``large``) flies gentle
+manoeuvres at default tolerances and noise. A monitor that is to be trusted must also hold on the
+edges of the envelope, so the stress suites are built from named *families*, each a
+``ScenarioGenerator`` that pushes one corner (all values within the generator's own checked limits):
+
+=================  ==========================================================================
+family             what it pushes
+=================  ==========================================================================
+rate_limit         short segments (0.3-1.2 s), steps across the whole -25..+15 deg range,
+                   doublets of 2-10 deg and ramps up to the 40 deg/s rate limit, sweeps to 8 Hz
+high_load          opposing hinge-moment gain up to 1200 in.lbf/deg, offsets +-5000 in.lbf, a
+                   1-cos gust of up to +-8000 in.lbf in every flight (clipped at 11,600 in.lbf)
+tolerance_noise    ff_gen.m tolerances at 4x their deltas (the generator's maximum) and sensor
+                   noise 3x the defaults (LVDT 3e-4 in, pressure 4.5 psi, current 0.015 mA)
+extreme            all three of the above at once
+small_liquid       electrical liquid OMFs of 0.25-2 mA only (not damaging: a failing valve's sign)
+hf_solid           electrical and LVDT solid OMFs of 30-250 Hz (up to the frame's Nyquist)
+spring_manoeuvre   feedback-spring ruptures during steps and doublets of the rate_limit family
+=================  ==========================================================================
+
+The first four families are 75 % healthy flights (false passivations are measured on them), the
+last three are OMF flights only. Onsets fall uniformly in 10-60 % of the flight, so with the
+short segments most of them land inside a manoeuvre. ``stress`` (1,700 flights: 1,050 healthy)
+is for reporting only; ``stress_dev`` (the same families, other seeds, half the size) is what
+decision rules may be tuned on.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from hydro_env.scenarios import Scenario, ScenarioGenerator, SensorNoise
+
+_NOISE_X3 = SensorNoise(lvdt_noise_in=3.0e-4, pressure_noise_psi=4.5, current_noise_ma=0.015)
+
+_RATE_LIMIT = dict(segment_duration_range_s=(0.3, 1.2), level_range_deg=(-25.0, 15.0), ramp_rate_max_deg_s=40.0,
+                   doublet_amplitude_range_deg=(2.0, 10.0), sweep_frequency_range_hz=(0.2, 8.0),
+                   sweep_amplitude_range_deg=(0.5, 3.0),
+                   manoeuvre_weights={"hold": 0.3, "step": 2.0, "ramp": 1.0, "doublet": 2.0, "sine_sweep": 1.0})
+_HIGH_LOAD = dict(hm_gain_range_inlbf_per_deg=(0.0, 1200.0), hm_offset_range_inlbf=(-5000.0, 5000.0),
+                  gust_probability=1.0, gust_amplitude_max_inlbf=8000.0, gust_duration_range_s=(0.1, 1.0))
+_TOL_NOISE = dict(tolerance_scale=4.0, noise=_NOISE_X3)
+
+# family -> (generator settings, share of healthy flights, flights in `stress`)
+STRESS_FAMILIES: dict[str, tuple[dict, float, int]] = {
+    "rate_limit": (_RATE_LIMIT, 0.75, 350),
+    "high_load": (_HIGH_LOAD, 0.75, 350),
+    "tolerance_noise": (_TOL_NOISE, 0.75, 350),
+    "extreme": ({**_RATE_LIMIT, **_HIGH_LOAD, **_TOL_NOISE}, 0.75, 350),
+    "small_liquid": (dict(omf_kind_weights={"electrical_liquid": 1.0},
+                          amplitude_ranges={"electrical_liquid": (0.25, 2.0)}), 0.0, 100),
+    "hf_solid": (dict(omf_kind_weights={"electrical_solid": 1.0, "lvdt_solid": 1.0},
+                      amplitude_ranges={"electrical_solid": (8.0, 100.0), "lvdt_solid": (0.005, 0.1)},
+                      frequency_range_hz=(30.0, 250.0)), 0.0, 100),
+    "spring_manoeuvre": ({**_RATE_LIMIT, "omf_kind_weights": {"spring_rupture": 1.0}, "amplitude_ranges": {},
+                          "manoeuvre_weights": {"hold": 0.2, "step": 2.0, "ramp": 0.5, "doublet": 2.0,
+                                                "sine_sweep": 0.3}}, 0.0, 100),
+}
+
+
+def family_generator(family: str, **overrides) -> ScenarioGenerator:
+    """The ScenarioGenerator of a stress family (``overrides`` replace its settings)."""
+    if family not in STRESS_FAMILIES:
+        raise ValueError(f"unknown stress family {family!r}; allowed: {list(STRESS_FAMILIES)}")
+    settings, healthy, _n = STRESS_FAMILIES[family]
+    return ScenarioGenerator(**{"healthy_fraction": healthy, **settings, **overrides})
+
+
+def stress_scenarios(name: str = "stress", scale: float = 1.0) -> list[Scenario]:
+    """Every family's flights, family after family: ``round(scale * n)`` seeds named
+    ``"{name}/{family}"`` each (``stress``: scale 1, ``stress_dev``: 0.5)."""
+    out = []
+    for family, (_s, _h, n) in STRESS_FAMILIES.items():
+        out.extend(family_generator(family).suite(f"{name}/{family}", int(round(scale * n))))
+    return out
+
+
+def family_of(scenarios: list[Scenario], name: str = "stress", scale: float = 1.0) -> list[str]:
+    """The family of each scenario of ``stress_scenarios(name, scale)``, in order."""
+    fams = []
+    for family, (_s, _h, n) in STRESS_FAMILIES.items():
+        fams.extend([family] * int(round(scale * n)))
+    if len(fams) != len(scenarios):
+        raise ValueError(f"family_of: {len(scenarios)} scenarios, the suite {name!r} has {len(fams)}")
+    return fams
+
+
+def describe() -> list[dict]:
+    """The families as plain rows (for a report)."""
+    return [{"family": f, "healthy_fraction": h, "flights": n,
+             "settings": {k: (dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v) for k, v in s.items()}}
+            for f, (s, h, n) in STRESS_FAMILIES.items()]

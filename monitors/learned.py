@@ -1,0 +1,238 @@
+"""A learned OMF monitor: a small temporal CNN over the last ``window_frames`` computer frames, run
+in numpy (no torch, no SB3), and a decision rule that turns its per-step class probabilities into a
+latched passivation.
+
+Inputs. The monitor keeps its own history of the 500 Hz frames it is shown (the env's observation
+holds the last 10; every step brings 10 new ones), starting filled with the first frame as the env
+does. :func:`input_channels` turns a window of physical frames (``monitors.base.frames``) into
+``N_CHANNELS`` channels: per lane the LVDT (absolute and window-detrended), the chamber pressure
+difference and the commanded current; the surface command (absolute and detrended); and the
+lane-to-lane differences of LVDT, pressure difference and current, each scaled to ~unit size and
+clipped to +-``CLIP``. The lane differences carry the force fight; the per-lane channels, which
+lane's own loop is disturbed.
+
+Network (``TemporalCNN`` in ``train/detector.py``, the weights exported to ``detector.npz``): a stack
+of valid 1-D convolutions with ReLU, kernel ``k`` and strides ``strides``, then the mean and the max
+over time of the last feature map and its last column, a ReLU hidden layer and three logits: keep,
+lane 1 failed, lane 2 failed. ``symmetrize`` (default on) averages the network with its lane
+mirror (lanes swapped in the input, classes 1 and 2 swapped in the output), so the two lanes are
+judged by the same function.
+
+Decision rule (``DecisionRule``): passivate lane k once P(lane k) >= ``threshold`` for
+``persistence`` consecutive decision steps, the same lane each time; at most once per flight
+(latched, the monitor keeps afterwards). ``threshold`` and ``persistence`` are chosen on the
+``dev`` and ``stress_dev`` suites only (``python -m train --algo supervised`` writes them into
+``detector.json``).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .base import COMMAND, CURRENT, DELTA_P, LVDT, frames
+
+N_CHANNELS = 13
+CLIP = 20.0
+CHANNEL_NAMES = ("lvdt_1", "lvdt_2", "lvdt_1_detrended", "lvdt_2_detrended", "delta_p_1", "delta_p_2",
+                 "current_1", "current_2", "command", "command_detrended", "lvdt_difference",
+                 "delta_p_difference", "current_difference")
+# the lane mirror: channel j of the mirrored input is channel MIRROR[j] of the input, with sign MIRROR_SIGN[j]
+MIRROR = np.array([1, 0, 3, 2, 5, 4, 7, 6, 8, 9, 10, 11, 12])
+MIRROR_SIGN = np.array([1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1, -1, -1], dtype=np.float32)
+
+
+def input_channels(window: np.ndarray) -> np.ndarray:
+    """(N_CHANNELS, T) float32 network input from a (T, 9) window of physical frames, or a batch
+    (B, N_CHANNELS, T) from (B, T, 9)."""
+    w = np.asarray(window, dtype=np.float32)
+    lv1, lv2 = w[..., LVDT[0]], w[..., LVDT[1]]  # in
+    dp1, dp2 = w[..., DELTA_P[0]], w[..., DELTA_P[1]]  # psi
+    i1, i2 = w[..., CURRENT[0]], w[..., CURRENT[1]]  # mA
+    cmd = w[..., COMMAND]  # deg
+
+    def detrend(x):
+        return x - x.mean(axis=-1, keepdims=True)
+
+    ch = np.stack([lv1 / 1.0, lv2 / 1.0, detrend(lv1) / 0.05, detrend(lv2) / 0.05, dp1 / 1000.0, dp2 / 1000.0,
+                   i1 / 2.0, i2 / 2.0, cmd / 10.0, detrend(cmd) / 5.0, (lv1 - lv2) / 0.005, (dp1 - dp2) / 500.0,
+                   (i1 - i2) / 0.5], axis=-2)
+    return np.clip(ch, -CLIP, CLIP)
+
+
+def mirror_channels(x: np.ndarray) -> np.ndarray:
+    """The lane mirror of a network input (..., N_CHANNELS, T): lanes swapped."""
+    return x[..., MIRROR, :] * MIRROR_SIGN[:, None]
+
+
+# ------------------------------------------------------------------ the network in numpy
+def _conv1d_relu(x: np.ndarray, w2: np.ndarray, b: np.ndarray, k: int, stride: int) -> np.ndarray:
+    """Valid 1-D convolution + ReLU as one matrix product: x (B, T, C_in) time-major, w2 (C_in * K,
+    C_out) -> (B, T_out, C_out)."""
+    bsz, t, c = x.shape
+    t_out = (t - k) // stride + 1
+    s0, s1, s2 = x.strides
+    win = np.lib.stride_tricks.as_strided(x, (bsz, t_out, k, c), (s0, stride * s1, s1, s2))
+    y = np.ascontiguousarray(win).reshape(bsz * t_out, k * c) @ w2  # a copy: BLAS wants it contiguous
+    y += b
+    np.maximum(y, 0.0, out=y)
+    return y.reshape(bsz, t_out, -1)
+
+
+class CNNWeights:
+    """The exported network: conv weights/biases per layer, strides, head weights (``detector.npz``)."""
+
+    def __init__(self, arrays: dict, strides: tuple[int, ...]):
+        n = len(strides)
+        self.convs = [(np.asarray(arrays[f"conv{j}.weight"], np.float32), np.asarray(arrays[f"conv{j}.bias"], np.float32))
+                      for j in range(n)]
+        # (C_out, C_in, K) -> (K * C_in, C_out), matching the (time, channel) windows of _conv1d_relu
+        self._w2 = [np.ascontiguousarray(w.transpose(2, 1, 0).reshape(-1, w.shape[0])) for w, _b in self.convs]
+        self.strides = tuple(int(s) for s in strides)
+        self.hidden = (np.asarray(arrays["hidden.weight"], np.float32), np.asarray(arrays["hidden.bias"], np.float32))
+        self.out = (np.asarray(arrays["out.weight"], np.float32), np.asarray(arrays["out.bias"], np.float32))
+        if self.convs[0][0].shape[1] != N_CHANNELS:
+            raise ValueError(f"detector weights take {self.convs[0][0].shape[1]} input channels, this code "
+                             f"makes {N_CHANNELS}")
+
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        """(B, 3) logits from (B, N_CHANNELS, T) inputs."""
+        h = np.ascontiguousarray(np.swapaxes(x.astype(np.float32, copy=False), 1, 2))  # (B, T, C)
+        for (w, b), w2, s in zip(self.convs, self._w2, self.strides):
+            h = _conv1d_relu(h, w2, b, w.shape[2], s)
+        z = np.concatenate([h.mean(axis=1), h.max(axis=1), h[:, -1, :]], axis=1)
+        z = np.maximum(z @ self.hidden[0].T + self.hidden[1], 0.0)
+        return z @ self.out[0].T + self.out[1]
+
+    def receptive_frames(self, k: int) -> int:
+        r, j = 1, 1
+        for s in self.strides:
+            r += (k - 1) * j
+            j *= s
+        return r
+
+
+def softmax(z: np.ndarray) -> np.ndarray:
+    z = z - z.max(axis=-1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+def probabilities(net: CNNWeights, x: np.ndarray, symmetrize: bool = True) -> np.ndarray:
+    """(B, 3) class probabilities (keep, lane 1, lane 2) of inputs (B, N_CHANNELS, T)."""
+    if not symmetrize:
+        return softmax(net.logits(x))
+    p = softmax(net.logits(np.concatenate([x, mirror_channels(x)])))  # both in one pass
+    b = x.shape[0]
+    return 0.5 * (p[:b] + p[b:][:, [0, 2, 1]])
+
+
+# ------------------------------------------------------------------ the decision rule
+@dataclass(frozen=True)
+class DecisionRule:
+    """Passivate lane k after ``persistence`` consecutive steps with P(lane k) >= ``threshold``."""
+
+    threshold: float = 0.9
+    persistence: int = 3
+
+    def __post_init__(self):
+        if not (isinstance(self.threshold, (int, float)) and 0.0 < self.threshold <= 1.0):
+            raise ValueError(f"DecisionRule.threshold must be a number in (0, 1], got {self.threshold!r}")
+        if not (isinstance(self.persistence, (int, np.integer)) and 1 <= self.persistence <= 10_000):
+            raise ValueError(f"DecisionRule.persistence must be an integer in [1, 10000], got {self.persistence!r}")
+
+
+class RuleState:
+    """The decision rule's memory over one flight: the lane of the current run and its length."""
+
+    def __init__(self, rule: DecisionRule):
+        self.rule = rule
+        self.lane, self.run = 0, 0
+
+    def update(self, p: np.ndarray) -> int:
+        """Feed one step's (keep, lane 1, lane 2) probabilities; the lane to passivate now, or 0."""
+        lane = 1 if p[1] >= p[2] else 2
+        if max(p[1], p[2]) >= self.rule.threshold:
+            self.run = self.run + 1 if lane == self.lane else 1
+            self.lane = lane
+            return lane if self.run >= self.rule.persistence else 0
+        self.lane, self.run = 0, 0
+        return 0
+
+
+def first_action(probs: np.ndarray, rule: DecisionRule) -> tuple[int, int]:
+    """(step, lane) of the rule's first passivation on a (steps, 3) probability trace, (-1, 0) if none:
+    what :meth:`LearnedMonitor.act` does, for replaying traces offline."""
+    state = RuleState(rule)
+    for k in range(probs.shape[0]):
+        lane = state.update(probs[k])
+        if lane:
+            return k, lane
+    return -1, 0
+
+
+# ------------------------------------------------------------------ the monitor
+DETECTOR_FILES = ("detector.json", "detector.npz")
+
+
+def is_detector(path: str) -> bool:
+    """Whether ``path`` is a learned detector: a folder with detector.json + detector.npz, or one of them."""
+    folder = path if os.path.isdir(path) else os.path.dirname(path)
+    return all(os.path.isfile(os.path.join(folder, f)) for f in DETECTOR_FILES) and (
+        os.path.isdir(path) or os.path.basename(path) in DETECTOR_FILES)
+
+
+class LearnedMonitor:
+    """A learned detector (a folder written by ``python -m train --algo supervised|bc|dagger``) as a
+    monitor. Loads only JSON and an ``.npz`` of float arrays (``allow_pickle=False``): no code runs."""
+
+    def __init__(self, path: str, rule: DecisionRule | None = None, name: str | None = None):
+        folder = path if os.path.isdir(path) else os.path.dirname(path)
+        if not is_detector(path):
+            raise ValueError(f"{path!r} is not a learned detector: expected a folder with {list(DETECTOR_FILES)}")
+        with open(os.path.join(folder, "detector.json")) as fh:
+            self.card = json.load(fh)
+        arch = self.card["architecture"]
+        with np.load(os.path.join(folder, "detector.npz"), allow_pickle=False) as z:
+            self.net = CNNWeights(dict(z), tuple(arch["strides"]))
+        self.window_frames = int(arch["window_frames"])
+        self.symmetrize = bool(arch.get("symmetrize", True))
+        self.rule = rule or DecisionRule(**self.card["decision_rule"])
+        self.name = name or self.card.get("name", os.path.basename(os.path.normpath(folder)))
+        self._hist: np.ndarray | None = None
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self._hist = None
+        self._state, self._acted = RuleState(self.rule), False
+        self.last_probabilities = np.array([1.0, 0.0, 0.0])
+
+    def push(self, obs: np.ndarray) -> np.ndarray:
+        """Append the observation's frames to the history; the current (window_frames, 9) window."""
+        f = frames(obs)
+        if self._hist is None:  # the env starts its window filled with the first frame: so does the monitor
+            self._hist = np.repeat(f[:1], self.window_frames, axis=0)
+            self._seen = f.copy()
+        else:
+            self._seen = f
+        self._hist = np.concatenate([self._hist, f], axis=0)[-self.window_frames:]
+        return self._hist
+
+    def probabilities(self, obs: np.ndarray) -> np.ndarray:
+        window = self.push(obs)
+        p = probabilities(self.net, input_channels(window)[None], self.symmetrize)[0]
+        self.last_probabilities = p
+        return p
+
+    def act(self, obs: np.ndarray) -> int:
+        if self._acted:
+            return 0
+        lane = self._state.update(self.probabilities(obs))
+        self._acted = lane != 0  # latched: the monitor keeps from now on
+        return lane
+
+
+def rule_dict(rule: DecisionRule) -> dict:
+    return asdict(rule)

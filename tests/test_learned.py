@@ -1,0 +1,178 @@
+"""Learned detectors: the numpy monitor is the trained network, replays equal flights, the lane
+mirror is exact, the decision rule, the labels, loading without code, and the training command."""
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from evaluate.benchmark import make_monitor, metrics, suite_scenarios, wilson_interval
+from hydro_env.env import ElevatorOMFEnv
+from monitors.learned import (DecisionRule, LearnedMonitor, CNNWeights, first_action, input_channels, is_detector,
+                              mirror_channels, probabilities)
+
+torch = pytest.importorskip("torch")
+from train import detector as D  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def flights():
+    sc = suite_scenarios("smoke")[:6]
+    return sc, D.fly_keep(sc, family="smoke")
+
+
+@pytest.fixture(scope="module")
+def net_and_weights():
+    torch.manual_seed(3)
+    net, arch = D.build_network(250)
+    with torch.no_grad():  # biases away from 0 so that ReLUs and classes are exercised
+        for p in net.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return net, arch, CNNWeights(net.export(), tuple(arch["strides"]))
+
+
+def test_numpy_forward_is_the_torch_network(flights, net_and_weights):
+    _sc, fl = flights
+    net, arch, w = net_and_weights
+    ends = np.array([11, 301, 1201, 2001, 1991, 1501])
+    x = input_channels(D.windows(fl, np.arange(6), ends, arch["window_frames"]))
+    with torch.no_grad():
+        z = net(torch.from_numpy(x)).numpy()
+    assert np.abs(z).max() > 1e-2  # not a trivial all-zero network
+    np.testing.assert_allclose(w.logits(x), z, rtol=1e-4, atol=1e-5)
+
+
+def test_lane_mirror_is_exact(flights, net_and_weights):
+    _sc, fl = flights
+    _net, arch, w = net_and_weights
+    x = input_channels(D.windows(fl, np.arange(6), np.full(6, 1501), arch["window_frames"]))
+    p = probabilities(w, x)
+    pm = probabilities(w, mirror_channels(x))
+    np.testing.assert_allclose(pm, p[:, [0, 2, 1]], atol=1e-6)
+    assert not np.allclose(p[:, 1], p[:, 2])  # the lanes are told apart
+    # mirroring the physical window (lanes swapped) is mirroring the channels
+    win = D.windows(fl, np.arange(6), np.full(6, 1501), arch["window_frames"])
+    swapped = win[..., [1, 0, 3, 2, 5, 4, 6, 8, 7]]
+    np.testing.assert_allclose(input_channels(swapped), mirror_channels(x), atol=1e-6)
+
+
+def test_monitor_in_the_env_equals_the_replayed_trace(tmp_path, flights, net_and_weights):
+    sc, fl = flights
+    _net, arch, w = net_and_weights
+    D.write_detector(str(tmp_path / "det"), _net.export(), arch, DecisionRule(0.99, 2), {"name": "det"})
+    m = LearnedMonitor(str(tmp_path / "det"))
+    assert m.name == "det" and m.rule == DecisionRule(0.99, 2)
+    traces = D.probability_traces(w, arch, fl)
+    k = 1  # a flight with an OMF: the trace must follow it too
+    env = ElevatorOMFEnv()
+    obs, _ = env.reset(options={"scenario": sc[k]})
+    m.reset(sc[k].seed)
+    m.probabilities(obs)
+    got = []
+    for _ in range(traces.shape[1]):
+        obs, _r, term, trunc, _i = env.step(0)
+        got.append(m.probabilities(obs))
+        if term or trunc:
+            break
+    np.testing.assert_allclose(np.array(got), traces[k, :len(got)], atol=1e-6)
+
+
+def test_decision_rule_and_monitor_act_agree(tmp_path, net_and_weights):
+    p = np.zeros((12, 3))
+    p[:, 0] = 1.0
+    p[3:5] = [0.0, 0.95, 0.05]  # two steps for lane 1: not enough for persistence 3
+    p[6] = [0.0, 0.2, 0.8]
+    p[7:10] = [0.0, 0.03, 0.97]  # lane 2 above 0.9 from step 7 (step 6 is below): the third such step is 9
+    assert first_action(p, DecisionRule(0.9, 3)) == (9, 2)
+    assert first_action(p, DecisionRule(0.75, 3)) == (8, 2)
+    assert first_action(p, DecisionRule(0.9, 2)) == (4, 1)
+    assert first_action(p, DecisionRule(0.99, 1)) == (-1, 0)
+    with pytest.raises(ValueError, match="threshold"):
+        DecisionRule(1.5, 1)
+    with pytest.raises(ValueError, match="persistence"):
+        DecisionRule(0.5, 0)
+
+
+def test_labels_follow_the_onset(flights):
+    _sc, fl = flights
+    end, y = D.step_labels(fl)
+    for f in range(len(fl)):
+        if fl.lane[f] == 0:
+            assert (y[f] == 0).all()
+        else:
+            t = end[f] * D.FRAME_S
+            assert (y[f][t >= fl.onset_s[f] + D.FRAME_S] == fl.lane[f]).all()
+            assert (y[f][t < fl.onset_s[f]] == 0).all()
+            assert (y[f] > 0).any() and (y[f] == 0).any()
+
+
+def test_teacher_labels_latch_the_teachers_decision(flights):
+    from train.supervised import teacher_labels
+    sc, fl = flights
+    assert (teacher_labels(fl, "keep") == 0).all()
+    lab = teacher_labels(fl, "fusion")
+    # the teacher flown in the env acts at the step where its labels turn on, on the same lane
+    from evaluate.benchmark import fly
+    for f in range(len(fl)):
+        o = fly(make_monitor("fusion"), sc[f])
+        lanes = [ln for ln in (1, 2) if o[f"passivated_{ln}"]]
+        if not lanes:
+            assert (lab[f] == 0).all()
+        else:
+            k = int(np.argmax(lab[f] > 0))
+            assert lab[f, k] == lanes[0] and (lab[f, k:] == lanes[0]).all() and (lab[f, :k] == 0).all()
+            if o["detected"]:  # label k is the window ending at frame 1 + 10 (k + 1), latched then
+                assert math.isclose(o["detection_time_s"], (11 + 10 * k) * D.FRAME_S)
+    assert (lab > 0).any()  # fusion acts on some of these flights: the comparison above was exercised
+
+
+def test_detector_loading_runs_no_code(tmp_path):
+    folder = tmp_path / "evil"
+    folder.mkdir()
+    np.savez(folder / "detector.npz", **{"conv0.weight": np.array([object()], dtype=object)})
+    (folder / "detector.json").write_text(json.dumps({"architecture": {"strides": [1], "window_frames": 10},
+                                                      "decision_rule": {"threshold": 0.9, "persistence": 1}}))
+    assert is_detector(str(folder))
+    with pytest.raises(ValueError, match="pickle"):
+        LearnedMonitor(str(folder))
+    assert not is_detector(str(tmp_path))
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(0, 1000)
+    assert lo == 0.0 and 0.0038 < hi < 0.0039  # the "0 in 1,000" bound the stress target uses
+    lo, hi = wilson_interval(28, 28)
+    assert hi == 1.0 and 0.87 < lo < 0.89
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_metrics_small_liquid_and_intervals():
+    base = {"lane": 1, "onset_s": 1.0, "frequency_hz": 1.0, "flight_s": 10.0, "budget_used": 0.1,
+            "passivated_1": True, "passivated_2": False, "wrong_lane": False, "false_passivation": False,
+            "early_passivation": False, "structure_spent": False, "damaging": False, "seed": 0}
+    out = [dict(base, kind="electrical_liquid", amplitude=a, detected=d, detection_time_s=2.0 if d else None)
+           for a, d in ((0.3, True), (0.6, True), (1.5, False), (4.0, True))]
+    m = metrics(out)
+    assert (m["small_liquid_isolated"], m["small_liquid_total"]) == (1, 2)
+    assert m["liquid_min_detected_ma"] == 0.3
+    assert m["small_liquid_isolated_ci95"] == wilson_interval(1, 2)
+
+
+def test_supervised_command_writes_a_loadable_detector(tmp_path):
+    from train.supervised import run
+    out = run("supervised", str(tmp_path / "det"), minutes=0.05, data_scale=0.01, tune_scale=0.01,
+              data=str(tmp_path / "data"), log=lambda *a: None)
+    card = json.load(open(os.path.join(out, "detector.json")))
+    assert card["algo"] == "supervised" and card["data"]["flights"] >= 9
+    assert card["decision_rule"]["threshold"] > 0 and card["wall_time_s"]["total"] > 0
+    m = make_monitor(f"policy:{out}")
+    assert isinstance(m, LearnedMonitor)
+    from evaluate.benchmark import fly
+    o = fly(m, suite_scenarios("smoke")[0])
+    assert o["flight_s"] > 0
+    with pytest.raises(ValueError, match="already holds a detector"):
+        run("supervised", out, minutes=0.05, data_scale=0.01, tune_scale=0.01, data=str(tmp_path / "data"),
+            log=lambda *a: None)
+    with pytest.raises(ValueError, match="--teacher"):
+        run("bc", str(tmp_path / "bc"), minutes=0.05)

@@ -1,0 +1,394 @@
+"""Learned OMF detectors from labelled flights: data, network, training, export.
+
+``python -m train --algo supervised`` (labels from the simulator's truth), ``--algo bc --teacher
+NAME`` (behaviour cloning of a monitor) and ``--algo dagger --teacher NAME`` (the learner flies, the
+teacher labels what the learner visits). docs/learned_monitors.md describes the data, the labels, the
+network and the decision rule; ``monitors/learned.py`` is the numpy side that scores it.
+
+Data. Flights are flown in the native batch (``hydro_env.env_core.PlantBatch``, every plant kept
+active: a *keep-flight*), and every computer frame of what the computer sees is recorded with its
+labels: whether an OMF is active, its lane and kind, the budget used so far and whether the flight
+spends its budget if left alone (damaging). A training example is the window of the last
+``window_frames`` frames ending at a decision step, its label the class the monitor should pick
+there: 0 keep, or the failed lane once the OMF is active. Lane-mirror augmentation swaps the lanes'
+channels and classes 1 and 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydro_env.env import OBS_LIMIT
+from hydro_env.env_core import FEATURE_SCALE, PlantBatch, RewardConfig
+from hydro_env.params import parameter_set
+from hydro_env.scenarios import OMF_KINDS, Scenario, ScenarioGenerator
+from monitors.learned import (CLIP, N_CHANNELS, DecisionRule, first_action, input_channels, mirror_channels)
+
+DECISION_FRAMES = 10
+FRAME_S = 0.002
+KIND_CODE = {None: 0, **{k: i + 1 for i, k in enumerate(OMF_KINDS)}}
+
+
+# ------------------------------------------------------------------ flights
+@dataclass
+class Flights:
+    """Recorded keep-flights: ``frames[f, j]`` the 9 physical features of frame j of flight f."""
+
+    frames: np.ndarray  # (F, J, 9) float32, physical units (monitors.base.frames)
+    n_frames: np.ndarray  # (F,) frames recorded per flight
+    lane: np.ndarray  # (F,) 0 healthy, 1 or 2
+    kind: np.ndarray  # (F,) KIND_CODE
+    onset_s: np.ndarray  # (F,) inf for healthy flights
+    amplitude: np.ndarray  # (F,)
+    frequency_hz: np.ndarray  # (F,)
+    budget: np.ndarray  # (F, steps + 1) budget used after each decision step (step 0: after reset)
+    damaging: np.ndarray  # (F,) bool: the keep-flight spends its budget
+    seeds: np.ndarray  # (F,)
+    family: np.ndarray  # (F,) str
+
+    def __len__(self):
+        return len(self.lane)
+
+    @staticmethod
+    def concat(parts: list["Flights"]) -> "Flights":
+        j = max(p.frames.shape[1] for p in parts)
+        s = max(p.budget.shape[1] for p in parts)
+
+        def pad(a, n, axis=1):
+            w = [(0, 0)] * a.ndim
+            w[axis] = (0, n - a.shape[axis])
+            return np.pad(a, w, mode="edge") if a.shape[axis] else a
+
+        return Flights(np.concatenate([pad(p.frames, j) for p in parts]),
+                       *[np.concatenate([getattr(p, f.name) for p in parts])
+                         for f in dataclasses.fields(Flights)[1:7]],
+                       np.concatenate([pad(p.budget, s) for p in parts]),
+                       *[np.concatenate([getattr(p, f.name) for p in parts])
+                         for f in dataclasses.fields(Flights)[8:]])
+
+    def save(self, path: str) -> None:
+        tmp = path + ".tmp.npz"
+        np.savez(tmp, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        os.replace(tmp, path)
+
+    @staticmethod
+    def load(path: str) -> "Flights":
+        with np.load(path, allow_pickle=False) as z:
+            return Flights(**{f.name: z[f.name] for f in dataclasses.fields(Flights)})
+
+
+def _as_seen(feats: np.ndarray) -> np.ndarray:
+    """Physical features as a monitor recovers them from the env's float32 observation
+    (scaled, clipped to +-OBS_LIMIT, cast, scaled back: ``monitors.base.frames``)."""
+    obs = np.clip(feats / FEATURE_SCALE, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+    return obs.astype(np.float64) * FEATURE_SCALE
+
+
+def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, progress=None) -> Flights:
+    """Every scenario flown to its end with both actuators kept, in batches of ``batch_size``
+    plants of the native batch; the observed frames and labels (see the module docstring)."""
+    params = parameter_set("calibrated_nominal")
+    parts = []
+    for b0 in range(0, len(scenarios), batch_size):
+        chunk = scenarios[b0:b0 + batch_size]
+        n = len(chunk)
+        batch = PlantBatch(n, params, DECISION_FRAMES, DECISION_FRAMES, 10.0, RewardConfig(), n > 1)
+        for i, sc in enumerate(chunk):
+            batch.reset_plant(i, sc)
+        n_frames = batch.n_frames.copy()
+        steps = int(math.ceil((n_frames.max() - 1) / DECISION_FRAMES))
+        fr = np.zeros((n, 1 + steps * DECISION_FRAMES, 9), np.float32)
+        fr[:, 0] = _as_seen(batch.history[:, -1])
+        budget = np.zeros((n, steps + 1))
+        zeros = np.zeros(n, dtype=np.int64)
+        for k in range(steps):
+            batch.step(zeros)
+            fr[:, 1 + k * DECISION_FRAMES:1 + (k + 1) * DECISION_FRAMES] = _as_seen(batch.feats)
+            budget[:, k + 1] = batch.damage_now.max(axis=1) / batch.budget
+        omf = [sc.omf for sc in chunk]
+        parts.append(Flights(
+            fr, np.minimum(n_frames, fr.shape[1]), np.array([0 if o is None else int(o["lane"]) for o in omf]),
+            np.array([KIND_CODE[None if o is None else o["kind"]] for o in omf]),
+            np.array([math.inf if o is None else float(o["onset_s"]) for o in omf]),
+            np.array([0.0 if o is None else float(o["amplitude"]) for o in omf]),
+            np.array([0.0 if o is None else float(o["frequency_hz"]) for o in omf]),
+            budget, np.array([o is not None for o in omf]) & (budget.max(axis=1) >= 1.0),
+            np.array([sc.seed for sc in chunk], dtype=np.int64), np.array([family] * n)))
+        if progress:
+            progress(b0 + n, len(scenarios))
+    return Flights.concat(parts)
+
+
+# ------------------------------------------------------------------ training data
+# the training mixture: (generator settings, flights); the stress families' settings with seeds of
+# their own ("train/<family>/i"), beside the default generator, so the data covers the envelope
+def training_mixture(scale: float = 1.0) -> list[tuple[str, ScenarioGenerator, int]]:
+    from evaluate.stress import STRESS_FAMILIES, family_generator
+    mix = [("default", ScenarioGenerator(), 1200), ("default_omf", ScenarioGenerator(healthy_fraction=0.2), 400)]
+    for fam, (_s, healthy, _n) in STRESS_FAMILIES.items():
+        mix.append((fam, family_generator(fam), 300 if healthy > 0 else 150))
+    return [(name, gen, max(1, int(round(scale * n)))) for name, gen, n in mix]
+
+
+def collect_training_flights(scale: float = 1.0, seed_name: str = "train", log=print) -> Flights:
+    parts = []
+    for name, gen, n in training_mixture(scale):
+        t0 = time.perf_counter()
+        parts.append(fly_keep(gen.suite(f"{seed_name}/{name}", n), family=name))
+        log(f"  flew {n:5d} {name} keep-flights in {time.perf_counter() - t0:6.1f} s")
+    return Flights.concat(parts)
+
+
+def step_labels(fl: Flights) -> tuple[np.ndarray, np.ndarray]:
+    """(F, steps) window end frame of each decision step and its class label (0 keep, else the lane):
+    the OMF is active when the passivation that step would command is taken (time >= onset)."""
+    steps = fl.budget.shape[1] - 1
+    end = 1 + DECISION_FRAMES * np.arange(1, steps + 1)  # frames seen after step k (exclusive end)
+    t_act = end * FRAME_S  # the time at which an action chosen on this window is latched
+    active = t_act[None, :] >= fl.onset_s[:, None] + FRAME_S
+    y = np.where(active, fl.lane[:, None], 0)
+    return np.broadcast_to(end, y.shape), y
+
+
+def windows(fl: Flights, idx_f: np.ndarray, end: np.ndarray, window_frames: int) -> np.ndarray:
+    """(B, window_frames, 9) physical windows ending (exclusive) at frame ``end`` of flight ``idx_f``,
+    frames before the first clamped to frame 0 (as the env starts its window)."""
+    j = end[:, None] - window_frames + np.arange(window_frames)[None, :]
+    return fl.frames[idx_f[:, None], np.maximum(j, 0)]
+
+
+# ------------------------------------------------------------------ the network
+def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=(2, 2, 2, 2, 1), k: int = 5,
+                  hidden: int = 64):
+    import torch
+    from torch import nn
+    t = int(window_frames)
+    for s in strides:
+        t = (t - k) // s + 1
+    if t < 1:
+        raise ValueError(f"window_frames = {window_frames} is too short for {len(strides)} convolutions of kernel {k} "
+                         f"and strides {tuple(strides)}; allowed: >= {_min_window(strides, k)}")
+
+    class TemporalCNN(nn.Module):
+        def __init__(self):
+            super().__init__()
+            layers, c_in = [], N_CHANNELS
+            for j, (c, s) in enumerate(zip(channels, strides)):
+                layers.append(nn.Conv1d(c_in, c, k, stride=s))
+                c_in = c
+            self.convs = nn.ModuleList(layers)
+            self.hidden = nn.Linear(3 * c_in, hidden)
+            self.out = nn.Linear(hidden, 3)
+
+        def forward(self, x):
+            for conv in self.convs:
+                x = torch.relu(conv(x))
+            z = torch.cat([x.mean(dim=2), x.amax(dim=2), x[:, :, -1]], dim=1)
+            return self.out(torch.relu(self.hidden(z)))
+
+        def export(self) -> dict:
+            out = {}
+            for j, conv in enumerate(self.convs):
+                out[f"conv{j}.weight"] = conv.weight.detach().cpu().numpy().astype(np.float32)
+                out[f"conv{j}.bias"] = conv.bias.detach().cpu().numpy().astype(np.float32)
+            for name in ("hidden", "out"):
+                lin = getattr(self, name)
+                out[f"{name}.weight"] = lin.weight.detach().cpu().numpy().astype(np.float32)
+                out[f"{name}.bias"] = lin.bias.detach().cpu().numpy().astype(np.float32)
+            return out
+
+    net = TemporalCNN()
+    arch = {"window_frames": int(window_frames), "channels": list(channels), "strides": list(strides), "kernel": k,
+            "hidden": hidden, "symmetrize": True, "input_channels": N_CHANNELS, "clip": CLIP}
+    return net, arch
+
+
+def _min_window(strides, k: int) -> int:
+    t = 1
+    for s in reversed(tuple(strides)):
+        t = (t - 1) * s + k
+    return t
+
+
+@dataclass
+class TrainConfig:
+    window_frames: int = 250  # 0.5 s
+    batch_size: int = 512
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-4
+    minutes: float = 15.0  # wall-clock budget of the optimisation
+    max_updates: int = 100_000
+    damaging_weight: float = 2.0  # extra weight of the windows of damaging flights
+    keep_weight: float = 1.0  # weight of the windows labelled keep
+    seed: int = 0
+    torch_threads: int = 2
+
+
+def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None = None,
+                  log=print) -> tuple[object, dict, list[dict]]:
+    """Cross-entropy on (window, label) pairs drawn uniformly over flights and decision steps, each
+    batch half lane-mirrored. ``labels`` (F, steps) is the class per decision step (-1: not used)."""
+    import torch
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.torch_threads)
+    rng = np.random.default_rng(cfg.seed)
+    net, arch = build_network(cfg.window_frames)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+    steps = labels.shape[1]
+    ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
+    valid = np.argwhere(labels >= 0)
+    w_flight = np.where(fl.damaging, cfg.damaging_weight, 1.0)
+    curve = []
+    t0 = time.perf_counter()
+    total = max(1, int(cfg.max_updates))
+    ce = torch.nn.CrossEntropyLoss(reduction="none")
+    running = None
+    u = 0
+    while u < total:
+        frac = min(1.0, (time.perf_counter() - t0) / (60.0 * cfg.minutes))
+        if frac >= 1.0:
+            break
+        for g in opt.param_groups:  # cosine decay over the wall-clock budget
+            g["lr"] = cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * frac))
+        pick = valid[rng.integers(0, len(valid), cfg.batch_size)]
+        f, s = pick[:, 0], pick[:, 1]
+        x = input_channels(windows(fl, f, ends[s], cfg.window_frames))
+        y = labels[f, s].copy()
+        m = rng.random(cfg.batch_size) < 0.5
+        x[m] = mirror_channels(x[m])
+        y[m] = np.where(y[m] == 0, 0, 3 - y[m])
+        wt = w_flight[f] * np.where(y == 0, cfg.keep_weight, 1.0)
+        xt, yt, wtt = torch.from_numpy(x), torch.from_numpy(y.astype(np.int64)), torch.from_numpy(wt.astype(np.float32))
+        loss = (ce(net(xt), yt) * wtt).sum() / wtt.sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        lv = loss.item()
+        running = lv if running is None else 0.98 * running + 0.02 * lv
+        u += 1
+        if u % 200 == 0:
+            row = {"update": u, "wall_s": round(time.perf_counter() - t0, 1), "loss": round(running, 5)}
+            if val is not None and u % 1000 == 0:
+                row.update(validation_metrics(net, arch, *val))
+            curve.append(row)
+            log("  " + "  ".join(f"{k} {v}" for k, v in row.items()))
+    return net, arch, curve
+
+
+def validation_metrics(net, arch, fl: Flights, labels: np.ndarray, n: int = 4096, seed: int = 1) -> dict:
+    import torch
+    rng = np.random.default_rng(seed)
+    ends = 1 + DECISION_FRAMES * np.arange(1, labels.shape[1] + 1)
+    valid = np.argwhere(labels >= 0)
+    pick = valid[rng.integers(0, len(valid), n)]
+    x = input_channels(windows(fl, pick[:, 0], ends[pick[:, 1]], arch["window_frames"]))
+    y = labels[pick[:, 0], pick[:, 1]]
+    with torch.no_grad():
+        z = net(torch.from_numpy(x)).numpy()
+    pred = z.argmax(axis=1)
+    return {"val_acc": round(float((pred == y).mean()), 4),
+            "val_keep_as_omf": round(float(((pred != 0) & (y == 0)).sum() / max(1, (y == 0).sum())), 5),
+            "val_wrong_lane": round(float(((pred != 0) & (y != 0) & (pred != y)).sum() / max(1, (y != 0).sum())), 5)}
+
+
+# ------------------------------------------------------------------ traces and the decision rule
+def probability_traces(weights, arch: dict, fl: Flights, batch: int = 2048) -> np.ndarray:
+    """(F, steps, 3) the numpy monitor's probabilities at every decision step of every keep-flight:
+    what ``LearnedMonitor`` would output there (it sees the same observations until it acts)."""
+    from monitors.learned import probabilities
+    steps = fl.budget.shape[1] - 1
+    ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
+    out = np.zeros((len(fl), steps, 3), np.float32)
+    ff, ss = np.meshgrid(np.arange(len(fl)), np.arange(steps), indexing="ij")
+    ff, ss = ff.ravel(), ss.ravel()
+    for b in range(0, ff.size, batch):
+        f, s = ff[b:b + batch], ss[b:b + batch]
+        x = input_channels(windows(fl, f, ends[s], arch["window_frames"]))
+        out[f, s] = probabilities(weights, x, arch.get("symmetrize", True))
+    return out
+
+
+def replay(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> dict:
+    """Outcomes of ``rule`` replayed on keep-flight traces (the budget after a passivation is
+    approximated by the keep-flight's budget at that step): counts for tuning a rule."""
+    steps = traces.shape[1]
+    ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
+    out = {"false": 0, "early": 0, "wrong": 0, "damaging": int(fl.damaging.sum()), "damaging_caught": 0,
+           "omf": int((fl.lane > 0).sum()), "omf_caught": 0, "latency_periods": [], "healthy": int((fl.lane == 0).sum())}
+    for f in range(len(fl)):
+        k, lane = first_action(traces[f], rule)
+        if k < 0:
+            continue
+        t = ends[k] * FRAME_S
+        if fl.lane[f] == 0:
+            out["false"] += 1
+        elif t < fl.onset_s[f]:
+            out["early"] += 1
+        elif lane != fl.lane[f]:
+            out["wrong"] += 1
+        else:
+            out["omf_caught"] += 1
+            if fl.damaging[f] and fl.budget[f, k + 1] < 1.0:
+                out["damaging_caught"] += 1
+            if fl.kind[f] != KIND_CODE["spring_rupture"]:
+                out["latency_periods"].append((t - fl.onset_s[f]) * fl.frequency_hz[f])
+    lat = out.pop("latency_periods")
+    out["latency_periods_median"] = float(np.median(lat)) if lat else math.nan
+    return out
+
+
+def tune_rule(traces: np.ndarray, fl: Flights, thresholds=None, persistences=(1, 2, 3, 4, 5, 6, 8, 10),
+              margin_steps: int = 1) -> tuple[DecisionRule, list[dict]]:
+    """The rule with the most right-lane catches among those with no false, early or wrong-lane
+    passivation on the tuning flights *and* none with ``margin_steps`` steps less persistence (a
+    margin against flights unlike the tuning ones); ties go to the lower median latency."""
+    thresholds = thresholds or (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999)
+    table = []
+    for th in thresholds:
+        for n in persistences:
+            r = replay(traces, fl, DecisionRule(float(th), int(n)))
+            table.append({"threshold": float(th), "persistence": int(n), **r})
+    clean = {(r["threshold"], r["persistence"]) for r in table if r["false"] + r["early"] + r["wrong"] == 0}
+    ok = [r for r in table if (r["threshold"], r["persistence"]) in clean
+          and (r["threshold"], max(1, r["persistence"] - margin_steps)) in clean]
+    if not ok:
+        ok = [r for r in table if (r["threshold"], r["persistence"]) in clean] or table
+    best = max(ok, key=lambda r: (r["damaging_caught"], r["omf_caught"], -np.nan_to_num(r["latency_periods_median"],
+                                                                                         nan=1e9)))
+    return DecisionRule(best["threshold"], best["persistence"]), table
+
+
+# ------------------------------------------------------------------ the whole recipe
+def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, card: dict) -> None:
+    """detector.npz (float arrays only) and detector.json (architecture, rule, card), atomically."""
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, "detector.tmp.npz")
+    np.savez(tmp, **weights)
+    os.replace(tmp, os.path.join(folder, "detector.npz"))
+    doc = {"format": "hydro-omf learned detector 1", "architecture": arch,
+           "decision_rule": dataclasses.asdict(rule), **card}
+    tmp = os.path.join(folder, "detector.json.tmp")
+    with open(tmp, "w") as fh:
+        json.dump(strict_json(doc), fh, indent=2, allow_nan=False)
+    os.replace(tmp, os.path.join(folder, "detector.json"))
+
+
+def strict_json(x):
+    """``x`` with every NaN / inf float as None and numpy scalars / arrays as Python values (strict JSON)."""
+    if isinstance(x, dict):
+        return {k: strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict_json(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return strict_json(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

@@ -1,0 +1,190 @@
+"""``python -m train --algo supervised|bc|dagger``: a learned OMF detector, end to end.
+
+1. fly the training mixture as keep-flights (``train.detector.training_mixture``: the default
+   generator and every stress family, with seeds of their own), or load them from ``--data DIR``;
+2. label every decision step: ``supervised`` from the simulator's truth (the failed lane once the
+   OMF is active), ``bc`` from a teacher monitor flown on the same observation stream (its latched
+   decision), ``dagger`` as ``bc`` and then rounds in which the learner decides and the teacher
+   labels the steps the learner actually visits (up to and a little beyond its own passivation);
+3. train the temporal CNN (lane-mirror augmentation) for ``--minutes``;
+4. replay the numpy detector on keep-flights of ``dev`` and ``stress_dev`` (never ``test``,
+   ``large`` or ``stress``) and choose the decision rule there (``train.detector.tune_rule``);
+5. write the detector folder: ``detector.npz`` (weights), ``detector.json`` (architecture, rule,
+   card: data, steps, wall time, the command, versions), ``curve.json`` and ``rule_table.json``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from . import detector as D
+
+LEARNED_ALGOS = ("supervised", "bc", "dagger")
+
+
+def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
+    """(F, steps) labels from a teacher monitor flown on each keep-flight's observation stream:
+    0 before its first passivation, the lane it passivates from then on."""
+    from evaluate.benchmark import make_monitor
+    from hydro_env.env_core import FEATURE_SCALE
+    steps = fl.budget.shape[1] - 1
+    labels = np.zeros((len(fl), steps), np.int64)
+    teacher = make_monitor(teacher_spec)
+    for f in range(len(fl)):
+        teacher.reset(int(fl.seeds[f]))
+        obs0 = np.repeat((fl.frames[f, :1] / FEATURE_SCALE).astype(np.float32), D.DECISION_FRAMES, axis=0).ravel()
+        a = int(teacher.act(obs0))  # the action on the reset observation is latched at frame 1
+        if a:
+            labels[f, :] = a
+            continue
+        for k in range(steps):
+            j = 1 + D.DECISION_FRAMES * k
+            obs = (fl.frames[f, j:j + D.DECISION_FRAMES] / FEATURE_SCALE).astype(np.float32).ravel()
+            a = int(teacher.act(obs))
+            if a:
+                labels[f, k:] = a
+                break
+    return labels
+
+
+def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
+        data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
+        tune_scale: float = 1.0, log=print) -> str:
+    if algo not in LEARNED_ALGOS:
+        raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
+    if algo in ("bc", "dagger") and not teacher:
+        raise ValueError(f"--algo {algo} needs --teacher (a monitor: a built-in name such as fusion, or module:Class)")
+    if not (isinstance(minutes, (int, float)) and 0 < minutes <= 600):
+        raise ValueError(f"--minutes must be a number in (0, 600], got {minutes!r}")
+    if not (isinstance(data_scale, (int, float)) and 0 < data_scale <= 10):
+        raise ValueError(f"--data-scale must be a number in (0, 10], got {data_scale!r}")
+    if os.path.exists(os.path.join(out, "detector.json")):
+        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
+    os.makedirs(out, exist_ok=True)
+    t_start = time.perf_counter()
+
+    def cached(name, make):
+        path = os.path.join(data, f"{name}.npz") if data else None
+        if path and os.path.exists(path):
+            log(f"loading {path}")
+            return D.Flights.load(path)
+        fl = make()
+        if path:
+            os.makedirs(data, exist_ok=True)
+            fl.save(path)
+        return fl
+
+    log(f"[1/4] training flights (scale {data_scale})")
+    train_fl = cached("train" if data_scale == 1.0 else f"train_x{data_scale:g}",
+                      lambda: D.collect_training_flights(data_scale, log=log))
+    t_data = time.perf_counter() - t_start
+    log(f"  {len(train_fl)} flights ({int((train_fl.lane > 0).sum())} OMF, {int(train_fl.damaging.sum())} damaging) "
+        f"in {t_data:.0f} s")
+
+    from evaluate.benchmark import suite_scenarios
+    from evaluate.stress import stress_scenarios
+    log("[2/4] tuning flights: dev + stress_dev keep-flights")
+    if not (isinstance(tune_scale, (int, float)) and 0 < tune_scale <= 1):
+        raise ValueError(f"tune_scale must be a number in (0, 1], got {tune_scale!r}")
+    sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
+    n_dev = max(1, int(round(200 * tune_scale)))
+    tune_fl = D.Flights.concat([
+        cached("dev" + sfx, lambda: D.fly_keep(suite_scenarios("dev", n_dev), family="dev")),
+        cached("stress_dev" + sfx, lambda: D.fly_keep(stress_scenarios("stress_dev", 0.5 * tune_scale),
+                                                      family="stress_dev"))])
+    if algo == "supervised":
+        labels = D.step_labels(train_fl)[1]
+    else:
+        log(f"  teacher labels from {teacher}")
+        labels = teacher_labels(train_fl, teacher)
+    cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed)
+    log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
+    net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
+    if algo == "dagger":
+        for r in range(dagger_rounds):
+            from monitors.learned import CNNWeights
+            weights = CNNWeights(net.export(), tuple(arch["strides"]))
+            traces = D.probability_traces(weights, arch, train_fl)
+            rule, _ = D.tune_rule(traces, train_fl)
+            visited = np.full(labels.shape, -1, np.int64)
+            for f in range(len(train_fl)):
+                k, _lane = D.first_action(traces[f], rule)
+                stop = labels.shape[1] if k < 0 else min(labels.shape[1], k + 25)
+                visited[f, :stop] = labels[f, :stop]
+            log(f"  dagger round {r + 1}: {int((visited >= 0).sum())} visited steps relabelled by the teacher")
+            net, arch, more = D.train_network(train_fl, visited, cfg, log=log)
+            curve.extend(more)
+    from monitors.learned import CNNWeights
+    weights_arrays = net.export()
+    weights = CNNWeights(weights_arrays, tuple(arch["strides"]))
+    t_train = time.perf_counter() - t_start - t_data
+    log("[4/4] decision rule on dev + stress_dev")
+    traces = D.probability_traces(weights, arch, tune_fl)
+    rule, table = D.tune_rule(traces, tune_fl)
+    chosen = next(r for r in table if r["threshold"] == rule.threshold and r["persistence"] == rule.persistence)
+    log(f"  rule: threshold {rule.threshold}, persistence {rule.persistence}: {chosen}")
+    card = {
+        "name": os.path.basename(os.path.normpath(out)), "algo": algo, "teacher": teacher, "seed": seed,
+        "data": {"mixture": [{"family": n, "flights": k} for n, _g, k in D.training_mixture(data_scale)],
+                 "flights": len(train_fl), "omf_flights": int((train_fl.lane > 0).sum()),
+                 "damaging_flights": int(train_fl.damaging.sum()), "labelled_steps": int((labels >= 0).sum()),
+                 "tuning_suites": ["dev", "stress_dev"], "tuning_scale": tune_scale,
+                 "tuning_flights": len(tune_fl), "seed_names": "train/<family>/i"},
+        "training": {**{k: v for k, v in vars(cfg).items()}, "updates": curve[-1]["update"] if curve else 0},
+        "wall_time_s": {"data": round(t_data, 1), "training": round(t_train, 1),
+                        "total": round(time.perf_counter() - t_start, 1)},
+        "rule_on_tuning_suites": chosen, "command": command or [], "versions": _versions(),
+    }
+    D.write_detector(out, weights_arrays, arch, rule, card)
+    for name, obj in (("curve.json", curve), ("rule_table.json", table)):
+        with open(os.path.join(out, name + ".tmp"), "w") as fh:
+            json.dump(D.strict_json(obj), fh, indent=1, allow_nan=False)
+        os.replace(os.path.join(out, name + ".tmp"), os.path.join(out, name))
+    log(f"wrote {out}/ in {time.perf_counter() - t_start:.0f} s")
+    return out
+
+
+def _versions() -> dict:
+    import platform
+    import subprocess
+    out = {"python": platform.python_version()}
+    for mod in ("numpy", "numba", "torch", "gymnasium"):
+        try:
+            out[mod] = __import__(mod).__version__
+        except ImportError:
+            out[mod] = None
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        out["commit"] = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True,
+                                       timeout=10).stdout.strip() or None
+        out["dirty"] = bool(subprocess.run(["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
+                                           capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        out["commit"] = None
+    return out
+
+
+def main(argv: list[str]) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m train --algo supervised|bc|dagger", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--algo", required=True, choices=LEARNED_ALGOS)
+    ap.add_argument("--teacher", help="bc / dagger: the teacher monitor (built-in name or module:Class)")
+    ap.add_argument("--minutes", type=float, default=15.0, help="optimisation wall-clock budget (default 15)")
+    ap.add_argument("--data", metavar="DIR", help="cache of recorded keep-flights (.npz), reused when present")
+    ap.add_argument("--data-scale", type=float, default=1.0, help="scale of the training mixture (default 1)")
+    ap.add_argument("--dagger-rounds", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
+    a = ap.parse_args(argv)
+    try:
+        run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
+            ["python", "-m", "train", *argv])
+    except ValueError as exc:
+        print(f"python -m train: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
