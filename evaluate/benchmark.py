@@ -344,11 +344,12 @@ def leaderboard(outcomes: list[dict]) -> list[dict]:
 
 
 def format_leaderboard(rows: list[dict]) -> str:
-    head = (f"{'monitor':<16} {'score':>6} {'damaging':>9} {'all OMF':>8} {'false/h':>8} {'wrong':>5} "
+    wn = max([16] + [len(r["monitor"]) for r in rows])
+    head = (f"{'monitor':<{wn}} {'score':>6} {'damaging':>9} {'all OMF':>8} {'false/h':>8} {'wrong':>5} "
             f"{'lat ms':>7} {'lat per':>7} {'budget max':>10}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['monitor']:<16} {r['score']:6.3f} {r['damaging_detected']:>4}/{r['damaging_total']:<4} "
+        lines.append(f"{r['monitor']:<{wn}} {r['score']:6.3f} {r['damaging_detected']:>4}/{r['damaging_total']:<4} "
                      f"{r['omf_detected']:>3}/{r['omf_total']:<4} {r['false_passivations_per_flight_hour']:8.2f} "
                      f"{r['wrong_lane']:>5} {r['latency_ms_median']:7.0f} {r['latency_periods_median']:7.2f} "
                      f"{r['budget_used_max']:10.3f}")

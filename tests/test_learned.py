@@ -159,12 +159,18 @@ def test_metrics_small_liquid_and_intervals():
     assert m["small_liquid_isolated_ci95"] == wilson_interval(1, 2)
 
 
-def test_supervised_command_writes_a_loadable_detector(tmp_path):
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("flights"))  # keep-flights flown once, reused by every run below
+
+
+@pytest.mark.parametrize("algo,teacher", [("supervised", None), ("bc", "fusion"), ("dagger", "fusion")])
+def test_training_command_writes_a_loadable_detector(tmp_path, tiny_data, algo, teacher):
     from train.supervised import run
-    out = run("supervised", str(tmp_path / "det"), minutes=0.05, data_scale=0.01, tune_scale=0.01,
-              data=str(tmp_path / "data"), log=lambda *a: None)
+    out = run(algo, str(tmp_path / "det"), teacher=teacher, minutes=0.05, data_scale=0.01, tune_scale=0.01,
+              data=tiny_data, dagger_rounds=1, log=lambda *a: None)
     card = json.load(open(os.path.join(out, "detector.json")))
-    assert card["algo"] == "supervised" and card["data"]["flights"] >= 9
+    assert card["algo"] == algo and card["teacher"] == teacher and card["data"]["flights"] >= 9
     assert card["decision_rule"]["threshold"] > 0 and card["wall_time_s"]["total"] > 0
     m = make_monitor(f"policy:{out}")
     assert isinstance(m, LearnedMonitor)
@@ -172,7 +178,31 @@ def test_supervised_command_writes_a_loadable_detector(tmp_path):
     o = fly(m, suite_scenarios("smoke")[0])
     assert o["flight_s"] > 0
     with pytest.raises(ValueError, match="already holds a detector"):
-        run("supervised", out, minutes=0.05, data_scale=0.01, tune_scale=0.01, data=str(tmp_path / "data"),
+        run(algo, out, teacher=teacher, minutes=0.05, data_scale=0.01, tune_scale=0.01, data=tiny_data,
             log=lambda *a: None)
+
+
+def test_training_command_refuses_bad_input(tmp_path):
+    from train.supervised import run
     with pytest.raises(ValueError, match="--teacher"):
         run("bc", str(tmp_path / "bc"), minutes=0.05)
+    with pytest.raises(ValueError, match="--minutes"):
+        run("supervised", str(tmp_path / "s"), minutes=0)
+    with pytest.raises(ValueError, match="allowed"):
+        run("ppo", str(tmp_path / "s"))
+    assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
+
+
+def test_shipped_detector_card_and_rule():
+    """The shipped detector loads without torch's help, its rule is the one its tuning table selects
+    (dev + stress_dev only), and the main job scores it."""
+    from evaluate.__main__ import shipped_detectors
+    root = os.path.join(os.path.dirname(__file__), "..", "policies", "cnn_omf")
+    m = LearnedMonitor(root)
+    card = m.card
+    assert card["data"]["tuning_suites"] == ["dev", "stress_dev"]
+    table = json.load(open(os.path.join(root, "rule_table.json")))
+    assert D.select_rule(table) == m.rule
+    chosen = card["rule_on_tuning_suites"]
+    assert chosen["false"] == chosen["wrong"] == chosen["early"] == 0
+    assert any(os.path.samefile(p, root) for p in shipped_detectors())

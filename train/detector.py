@@ -354,14 +354,23 @@ def tune_rule(traces: np.ndarray, fl: Flights, thresholds=None, persistences=(1,
         for n in persistences:
             r = replay(traces, fl, DecisionRule(float(th), int(n)))
             table.append({"threshold": float(th), "persistence": int(n), **r})
+    return select_rule(table, margin_steps), table
+
+
+def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
+    """The choice of :func:`tune_rule` from its table (see there)."""
     clean = {(r["threshold"], r["persistence"]) for r in table if r["false"] + r["early"] + r["wrong"] == 0}
     ok = [r for r in table if (r["threshold"], r["persistence"]) in clean
           and (r["threshold"], max(1, r["persistence"] - margin_steps)) in clean]
     if not ok:
         ok = [r for r in table if (r["threshold"], r["persistence"]) in clean] or table
-    best = max(ok, key=lambda r: (r["damaging_caught"], r["omf_caught"], -np.nan_to_num(r["latency_periods_median"],
-                                                                                         nan=1e9)))
-    return DecisionRule(best["threshold"], best["persistence"]), table
+
+    def lat(r):
+        v = r["latency_periods_median"]
+        return 1e9 if v is None or not math.isfinite(v) else v
+
+    best = max(ok, key=lambda r: (r["damaging_caught"], r["omf_caught"], -lat(r)))
+    return DecisionRule(best["threshold"], best["persistence"])
 
 
 # ------------------------------------------------------------------ the whole recipe
