@@ -31,6 +31,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .checks import fmt_range as _fmt_range
+from .checks import integer as _integer
+from .checks import number as _number
 from .params import PlantParameters, calibrated, thesis_nominal
 from .plant import failures as FL
 from .simulate import OMF
@@ -113,27 +116,6 @@ def _r(x: float) -> float:
 def _t(x: float) -> float:
     """Times to the microsecond."""
     return round(float(x), 6) + 0.0
-
-
-def _fmt_range(lo, hi, lo_open=False, hi_open=False) -> str:
-    return f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
-
-
-def _number(name: str, x, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False) -> float:
-    """A finite float in the range, else ValueError naming ``name`` and the allowed range."""
-    rng = _fmt_range(lo, hi, lo_open, hi_open)
-    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite number in {rng}, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
-        raise ValueError(f"{name} = {x!r} is outside the allowed range {rng}")
-    return x + 0.0  # -0.0 -> 0.0
-
-
-def _integer(name: str, x, lo: int, hi: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not lo <= int(x) <= hi:
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {x!r}")
-    return int(x)
 
 
 def _choice_of(name: str, x, allowed: Sequence[str]) -> str:
