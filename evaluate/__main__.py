@@ -7,6 +7,9 @@ import argparse
 import sys
 
 
+FORCE_HELP = "overwrite existing output files (default: refuse, before computing anything)"
+
+
 def build_parser():
     ap = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__)
     sub = ap.add_subparsers(dest="command")
@@ -14,24 +17,29 @@ def build_parser():
     v.add_argument("--json", metavar="FILE", help="write the rows as a JSON list")
     v.add_argument("--plots", metavar="DIR", help="write the thesis figures as PNG into DIR")
     v.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    v.add_argument("--force", action="store_true", help=FORCE_HELP)
     c = sub.add_parser("calibrate", help="refit the loop-speed calibration (nominal STEP_P15/M25 and FR rows only)")
     c.add_argument("--json", metavar="FILE", help="write the scan as JSON")
     c.add_argument("--jobs", type=int, default=None)
+    c.add_argument("--force", action="store_true", help=FORCE_HELP)
     cv = sub.add_parser("convergence", help="halve the integrator step and report how far each row moves")
     cv.add_argument("--jobs", type=int, default=None)
     dm = sub.add_parser("damage-map", help="which OMFs are damaging, by type, amplitude and frequency")
     dm.add_argument("--out", metavar="DIR", default="docs/figures", help="where the figures go")
     dm.add_argument("--json", metavar="FILE")
     dm.add_argument("--jobs", type=int, default=None)
+    dm.add_argument("--force", action="store_true", help=FORCE_HELP)
     bm = sub.add_parser("benchmark", help="score monitors / policies on a fixed scenario suite")
     bm.add_argument("--suite", default="dev", help="smoke | dev | test | sweep")
     bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated")
-    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors")
+    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors; "
+                    "trusted files only (docs/security.md)")
     bm.add_argument("--json", metavar="FILE")
     bm.add_argument("--csv", metavar="FILE")
     bm.add_argument("--plots", metavar="DIR")
     bm.add_argument("--jobs", type=int, default=None)
     bm.add_argument("--n", type=int, default=None, help="number of scenarios (smoke/dev/test); default the suite's")
+    bm.add_argument("--force", action="store_true", help=FORCE_HELP)
     bm.add_argument("--backend", default="local",
                     help="local (process pool, default) | ray (pip install -e '.[ray]')")
     bm.add_argument("--address", default=None,
@@ -67,9 +75,22 @@ def build_parser():
         t.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
         t.add_argument("--jobs", type=int, default=None, help="CPUs of a local Ray instance (default all cores)")
         t.add_argument("--out", metavar="DIR", default="results/tune", help="Ray Tune storage and best-config JSON")
+        t.add_argument("--force", action="store_true", help="overwrite an existing best-config JSON in --out")
+    sk = sub.add_parser("soak", help="many random flights at the edges (tolerances x4, OMFs at their maxima, "
+                                     "random and rule-based actions): NaN / divergence / exception counts")
+    sk.add_argument("--n", type=int, default=10_000, help="number of flights (default 10000)")
+    sk.add_argument("--out", metavar="DIR", default="results/soak", help="shards and summary.json (resumable)")
+    sk.add_argument("--seed", type=int, default=0)
+    sk.add_argument("--duration-s", type=float, default=10.0, help="flight length, s (default 10, the generator's)")
+    sk.add_argument("--shard-size", type=int, default=50, help="flights per shard file")
+    sk.add_argument("--jobs", type=int, default=None, help="local worker processes / local Ray CPUs")
+    sk.add_argument("--backend", default="local", help="local | ray")
+    sk.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
+    sk.add_argument("--max-shards", type=int, default=None, help="compute at most N missing shards, then stop")
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
+    b.add_argument("--force", action="store_true", help=FORCE_HELP)
     return ap
 
 
@@ -102,9 +123,10 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     from .validate import main as vmain
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
-    vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs)
+    # the report folder is regenerated as a whole: its files are overwritten (force)
+    vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs, True)
     bmmain(suite, "all", shipped_policy(), os.path.join(out_dir, "results.json"),
-           os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs)
+           os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs, force=True)
     print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
     return 0
 
@@ -118,8 +140,6 @@ def main(argv=None):
         a = ap.parse_args(argv)
         return report(a.out, a.jobs)
     args = build_parser().parse_args(argv)
-    if args.command not in ("benchmark", "campaign", "tune"):
-        return _run(args)
     try:
         return _run(args)
     except (ValueError, ImportError) as exc:  # bad input or a missing extra: one line, not a traceback
@@ -130,21 +150,21 @@ def main(argv=None):
 def _run(args):
     if args.command == "validate":
         from .validate import main as vmain
-        return vmain(getattr(args, "json", None), getattr(args, "plots", None), getattr(args, "jobs", None))
+        return vmain(args.json, args.plots, args.jobs, args.force)
     if args.command == "calibrate":
         from .calibrate import main as cmain
-        return cmain(args.json, args.jobs)
+        return cmain(args.json, args.jobs, args.force)
     if args.command == "convergence":
         from .validate import convergence
         return convergence(args.jobs)
     if args.command == "damage-map":
         from .damage_map import main as dmain
-        dmain(args.out, args.json, args.jobs)
+        dmain(args.out, args.json, args.jobs, force=args.force)
         return 0
     if args.command == "benchmark":
         from .benchmark import main as bmmain
         return bmmain(args.suite, args.monitors, args.policy, args.json, args.csv, args.plots, args.jobs, args.n,
-                      args.backend, args.address)
+                      args.backend, args.address, args.force)
     if args.command == "campaign":
         from .campaign import main as cpmain
         from .backends import ship_code_runtime_env
@@ -154,14 +174,18 @@ def _run(args):
         from . import ray_tune
         if args.what == "monitor":
             return ray_tune.main_monitor(args.monitor, args.search, args.samples, args.n, args.seed, args.out,
-                                         args.address, args.jobs)
+                                         args.address, args.jobs, args.force)
         if args.what == "policy":
             return ray_tune.main_policy(args.samples, args.n, args.timesteps, args.seed, args.out, args.address,
-                                        args.jobs)
+                                        args.jobs, args.force)
         build_parser().parse_args(["tune", "--help"])
+    if args.command == "soak":
+        from .soak import main as smain
+        return smain(args.n, args.out, args.seed, args.duration_s, args.shard_size, args.backend, args.jobs,
+                     args.address, args.max_shards)
     if args.command == "bench":
         from .bench import main as bmain
-        return bmain(args.json, args.seconds)
+        return bmain(args.json, args.seconds, args.force)
     return 2
 
 

@@ -10,7 +10,6 @@
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import subprocess
@@ -158,7 +157,12 @@ def run(seconds: float = 5.0) -> dict:
     return res
 
 
-def main(json_path: str | None = None, seconds: float = 5.0) -> int:
+def main(json_path: str | None = None, seconds: float = 5.0, force: bool = False) -> int:
+    from hydro_env.checks import number
+    from .outputs import atomic_write_json, check_output_path
+    seconds = number("--seconds (simulated seconds per measurement)", seconds, 0.1, 3600.0)
+    if json_path:
+        check_output_path(json_path, force, "--json")
     res = run(seconds)
     print(f"plant_ns_per_substep  {res['plant_ns_per_substep']:8.1f} ns   (target <= 200; {res['integrator']}, "
           f"dt = {res['substep_s']:g} s)")
@@ -179,7 +183,6 @@ def main(json_path: str | None = None, seconds: float = 5.0) -> int:
     print(f"jit_cold_start_s      {res['jit_cold_start_s']:8.2f} s")
     print(f"jit_warm_start_s      {res['jit_warm_start_s']:8.2f} s    (target <= 1)")
     if json_path:
-        with open(json_path, "w") as fh:
-            json.dump(res, fh, indent=2)
+        atomic_write_json(json_path, res)
         print(f"wrote {json_path}")
     return 0

@@ -7,10 +7,8 @@ budget if left alone). Metrics: docs/benchmark.md.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
 import importlib
-import json
 import math
 import os
 import sys
@@ -18,16 +16,23 @@ import time
 
 import numpy as np
 
+from hydro_env.checks import integer as _check_int
 from hydro_env.scenarios import Scenario, ScenarioGenerator
 
 SUITES = ("smoke", "dev", "test", "sweep")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
+MAX_SUITE_SCENARIOS = 1_000_000
 
 
 # ------------------------------------------------------------------ suites
 def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 200), test
-    (held-out seeds of the same generator, 200), sweep (frequency x amplitude grid per OMF type)."""
+    (held-out seeds of the same generator, 200), sweep (frequency x amplitude grid per OMF type).
+    ``n`` (None: the suite's size) takes the first ``n`` of a smoke / dev / test suite."""
+    if n is not None:
+        if name == "sweep":
+            raise ValueError("n (--n) applies to the smoke, dev and test suites; the sweep suite is a fixed grid")
+        n = _check_int("n (--n, number of scenarios)", n, 1, MAX_SUITE_SCENARIOS)
     if name == "smoke":
         return ScenarioGenerator(**SMOKE_GENERATOR).suite("smoke", n or 12)
     if name == "dev":
@@ -90,6 +95,30 @@ def monitor_class(spec: str):
     if spec not in table:
         raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
     return table[spec]
+
+
+def check_monitor_spec(spec: str) -> str:
+    """``spec`` if it is well formed, without importing any ``module:Class`` or loading any
+    ``policy:FILE`` (a plan / dry run must not run foreign code): a built-in name, ``keep``, a
+    ``module:Class`` of Python identifiers, or ``policy:FILE`` of an existing file."""
+    if not isinstance(spec, str) or not spec:
+        raise ValueError(f"a monitor spec must be a non-empty string, got {spec!r}")
+    if spec == "keep":
+        return spec
+    if spec.startswith("policy:"):
+        path = spec[len("policy:"):]
+        if not os.path.isfile(path):
+            raise ValueError(f"monitor {spec!r}: policy file {path!r} does not exist")
+        return spec
+    if ":" in spec:
+        mod, _, cls = spec.partition(":")
+        if not all(p.isidentifier() for p in mod.split(".")) or not cls.isidentifier():
+            raise ValueError(f"monitor {spec!r}: module:Class needs a dotted module path and a class name")
+        return spec
+    table = builtin_monitors()
+    if spec not in table:
+        raise ValueError(f"unknown monitor {spec!r}; built-in: {sorted(table)}, or give module:Class")
+    return spec
 
 
 def make_monitor(spec: str):
@@ -369,12 +398,23 @@ def benchmark_plots(outcomes: list[dict], outdir: str) -> list[str]:
 # ------------------------------------------------------------------ entry point
 def main(suite: str = "dev", monitors: str = "all", policy: str | None = None, json_path: str | None = None,
          csv_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None, n: int | None = None,
-         backend: str = "local", address: str | None = None) -> int:
+         backend: str = "local", address: str | None = None, force: bool = False) -> int:
+    """The benchmark from the command line. Output paths are checked before anything is flown (an
+    existing file is refused unless ``force``); files are written atomically, JSON strictly."""
     from .backends import check_backend
+    from .outputs import atomic_write_csv, atomic_write_json, check_output_dir, check_output_path
     check_backend(backend)
     if address and backend != "ray":
         raise ValueError(f"address = {address!r} applies to backend 'ray' only (give --backend ray)")
     scenarios = suite_scenarios(suite, n)
+    if json_path and csv_path and os.path.abspath(json_path) == os.path.abspath(csv_path):
+        raise ValueError(f"--json and --csv are the same file {json_path!r}")
+    if json_path:
+        check_output_path(json_path, force, "--json")
+    if csv_path:
+        check_output_path(csv_path, force, "--csv")
+    if plots_dir:
+        check_output_dir(plots_dir, "--plots")
     specs = monitor_specs(monitors)
     if policy:
         specs.append(f"policy:{policy}")
@@ -387,14 +427,10 @@ def main(suite: str = "dev", monitors: str = "all", policy: str | None = None, j
     print(f"benchmark computed in {time.perf_counter() - t0:.1f} s")
     result = {"suite": suite, "suite_hash": digest, "n_scenarios": len(scenarios), "results": rows}
     if json_path:
-        with open(json_path, "w") as fh:
-            json.dump(result, fh, indent=2)
+        atomic_write_json(json_path, result)
         print(f"wrote {json_path}")
     if csv_path:
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        atomic_write_csv(csv_path, rows)
         print(f"wrote {csv_path}")
     if plots_dir:
         files = benchmark_plots(outcomes, plots_dir)

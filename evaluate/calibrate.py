@@ -14,7 +14,6 @@ No other row enters the fit: loads, tolerances, OMF and fatigue rows stay predic
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 
@@ -65,7 +64,10 @@ def fitted_rows(form: str, gains, jobs: int | None = None) -> list[dict]:
     return out
 
 
-def main(json_path: str | None = None, jobs: int | None = None) -> int:
+def main(json_path: str | None = None, jobs: int | None = None, force: bool = False) -> int:
+    from .outputs import atomic_write_json, check_output_path
+    if json_path:
+        check_output_path(json_path, force, "--json")
     t0 = time.perf_counter()
     results = []
     for form in ("per_sample", "simulink"):
@@ -84,6 +86,5 @@ def main(json_path: str | None = None, jobs: int | None = None) -> int:
     print(f"best: pid_form={best['pid_form']!r}, pid_output_gain={best['pid_output_gain']:.2f}, "
           f"J={best['objective']:.3f}  ({time.perf_counter() - t0:.0f} s)")
     if json_path:
-        with open(json_path, "w") as fh:
-            json.dump({"best": best, "scan": results}, fh, indent=2)
+        atomic_write_json(json_path, {"best": best, "scan": results})
     return 0

@@ -19,7 +19,6 @@ Run: ``PYTHONPATH=. python -c "from evaluate.damage_map import main; main()"`` (
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -352,30 +351,20 @@ def plot_map(m: dict, out_dir: str) -> list[str]:
     return files
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, (np.integer, np.bool_)):
-        return x.item()
-    return x
-
-
-def main(out_dir="docs/figures", json_path=None, jobs=None, progress=True) -> int:
+def main(out_dir="docs/figures", json_path=None, jobs=None, progress=True, force=False) -> int:
     """Run the map, print the tables, write the figures (and the numbers as JSON if asked)."""
+    from .outputs import atomic_write_json, check_output_dir, check_output_path
+    if json_path:
+        check_output_path(json_path, force, "--json")
+    if out_dir:
+        check_output_dir(out_dir, "--out")
     m = damage_map(jobs=jobs, progress=progress)
     print(format_report(m))
     if out_dir:
         for p in plot_map(m, out_dir):
             print(f"wrote {p}")
     if json_path:
-        with open(json_path, "w") as fh:
-            json.dump(_jsonable(m), fh, indent=1)
+        atomic_write_json(json_path, m, indent=1)
         print(f"wrote {json_path}")
     sys.stdout.flush()
     return 0

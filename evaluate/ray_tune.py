@@ -251,11 +251,19 @@ def tune_policy(samples: int = 4, n: int = 24, timesteps: int = 20_000, seed: in
 
 
 def _write(out: dict, out_dir: str, name: str) -> str:
+    from .outputs import atomic_write_json
     os.makedirs(out_dir, exist_ok=True)
     p = os.path.join(out_dir, name)
-    with open(p, "w") as fh:
-        json.dump(out, fh, indent=1, default=str)
+    atomic_write_json(p, json.loads(json.dumps(out, default=str)), indent=1)
     return p
+
+
+def _check_out(out_dir: str, name: str, force: bool) -> None:
+    """Before any trial: ``out_dir`` can be created and ``out_dir/name`` is new (or ``force``)."""
+    from .outputs import check_output_dir, check_output_path
+    check_output_dir(out_dir, "--out")
+    if os.path.isdir(out_dir):
+        check_output_path(os.path.join(out_dir, name), force, "the tune result")
 
 
 def _print(out: dict, out_dir: str, name: str) -> None:
@@ -267,13 +275,17 @@ def _print(out: dict, out_dir: str, name: str) -> None:
           f"{out['cluster_cpus']} CPUs -> {os.path.join(out_dir, name)}")
 
 
-def main_monitor(monitor, search="grid", samples=8, n=24, seed=0, out_dir="results/tune", address=None, jobs=None):
+def main_monitor(monitor, search="grid", samples=8, n=24, seed=0, out_dir="results/tune", address=None, jobs=None,
+                 force=False):
+    _check_out(out_dir, f"best_{monitor}.json", force)
     out = tune_monitor(monitor, search, samples, n, seed, out_dir, address, jobs)
     _print(out, out_dir, f"best_{monitor}.json")
     return 0
 
 
-def main_policy(samples=4, n=24, timesteps=20_000, seed=0, out_dir="results/tune", address=None, jobs=None):
+def main_policy(samples=4, n=24, timesteps=20_000, seed=0, out_dir="results/tune", address=None, jobs=None,
+                force=False):
+    _check_out(out_dir, "best_policy.json", force)
     out = tune_policy(samples, n, timesteps, seed, out_dir, address, jobs)
     _print(out, out_dir, "best_policy.json")
     return 0

@@ -7,7 +7,6 @@ STEP_P15_*, STEP_M25_* and FR_* rows only). ``value`` and ``pass`` refer to the 
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -267,13 +266,18 @@ def convergence(jobs: int | None = None, factor: float = 0.5) -> int:
     return 0 if worst <= 1.0 else 1
 
 
-def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None) -> int:
+def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None,
+         force: bool = False) -> int:
+    from .outputs import atomic_write_json, check_output_dir, check_output_path
+    if json_path:
+        check_output_path(json_path, force, "--json")
+    if plots_dir:
+        check_output_dir(plots_dir, "--plots")
     records, elapsed, traces = compute_rows(jobs=jobs, keep_traces=True, progress=sys.stderr.isatty())
     print(format_table(records))
     print(f"validation computed in {elapsed:.1f} s")
     if json_path:
-        with open(json_path, "w") as fh:
-            json.dump(records, fh, indent=2)
+        atomic_write_json(json_path, records)
         print(f"wrote {json_path}")
     if plots_dir:
         from .plots import omf_plots, validation_plots
