@@ -32,13 +32,17 @@ import hashlib
 import json
 import math
 import os
-import shutil
+import re
 import sys
 import time
 from array import array
 from typing import Any, Mapping
 
 import numpy as np
+
+from hydro_env.checks import integer, number
+
+from .outputs import atomic_write_csv, atomic_write_json
 
 CAMPAIGN_KINDS = ("grid", "monte_carlo")
 FORMATS = ("csv", "parquet")
@@ -63,6 +67,11 @@ COLUMNS = (
     ("structure_spent", bool, False), ("damaging", bool, False),
 )
 COLUMN_NAMES = tuple(c[0] for c in COLUMNS)
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")  # a campaign name is a folder name
+MAX_CAMPAIGN_FLIGHTS = 100_000_000  # ~1e7 CPU-s of 4 s flights: a large cluster's week
+MANIFEST_KEYS = ("name", "spec_hash", "n_flights", "n_shards", "format", "columns")
+SHARD_FILE = re.compile(r"^shard-\d{6}\.(csv|parquet)$")
+SHARD_TMP_FILE = re.compile(r"^shard-\d{6}\.(csv|parquet)\.tmp-\d+$")
 
 
 # ---------------------------------------------------------------------------------------------- spec
@@ -74,20 +83,12 @@ def _check_keys(where: str, d, allowed) -> None:
             raise ValueError(f"{where}: unknown key {k!r}; allowed keys: {list(allowed)}")
 
 
-def _int(where: str, x, lo: int, hi: int = 10 ** 12) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not lo <= int(x) <= hi:
-        raise ValueError(f"{where} must be an integer in [{lo}, {hi}], got {x!r}")
-    return int(x)
+def _int(where: str, x, lo: int, hi: int = MAX_CAMPAIGN_FLIGHTS) -> int:
+    return integer(where, x, lo, hi)
 
 
 def _float(where: str, x, lo: float, hi: float, lo_open: bool = False) -> float:
-    rng = f"{'(' if lo_open else '['}{lo}, {hi}]"
-    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where} must be a number in {rng}, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo):
-        raise ValueError(f"{where} = {x!r} is outside the allowed range {rng}")
-    return x + 0.0
+    return number(where, x, lo, hi, lo_open=lo_open)
 
 
 def _list(where: str, x) -> list:
@@ -108,10 +109,11 @@ def _choices(where: str, x, allowed) -> list:
     return out
 
 
-def _monitors(x) -> list[dict]:
+def _monitors(x, build: bool = True) -> list[dict]:
     """[{"label", "spec", "params"}], "keep" first. Entries: a name / module:Class / policy:FILE, or
-    {name, label, params} with constructor keyword arguments."""
-    from .benchmark import monitor_specs
+    {name, label, params} with constructor keyword arguments. ``build``: construct each one now
+    (fail fast); else only check the names' form (a dry run imports no module:Class, loads no policy)."""
+    from .benchmark import check_monitor_spec, monitor_specs
     if x == "all" or isinstance(x, str):
         x = monitor_specs(x)
     out = [{"label": "keep", "spec": "keep", "params": {}}]
@@ -131,7 +133,10 @@ def _monitors(x) -> list[dict]:
             raise ValueError(f"monitors[{i}]: label {label!r} is used twice; give each entry its own 'label'")
         out.append({"label": label, "spec": m["name"], "params": params})
     for m in out:
-        build_monitor(m)  # fail fast, here, on a bad name or parameter
+        if build:
+            build_monitor(m)  # fail fast, here, on a bad name or parameter
+        else:
+            check_monitor_spec(m["spec"])
     return out
 
 
@@ -177,11 +182,12 @@ def _plain(x):
     return x
 
 
-def load_spec(source) -> dict:
+def load_spec(source, build_monitors: bool = True) -> dict:
     """A spec from a path (``.yml``/``.yaml`` needs PyYAML, ``.json``), a YAML/JSON string or a
-    dict, validated and normalised (:func:`normalise`)."""
+    dict, validated and normalised (:func:`normalise`; ``build_monitors=False``: the monitors'
+    names are checked, no module:Class is imported and no policy file loaded)."""
     if isinstance(source, Mapping):
-        return normalise(source)
+        return normalise(source, build_monitors)
     text = str(source)
     is_path = os.path.exists(text)
     if is_path:
@@ -191,21 +197,28 @@ def load_spec(source) -> dict:
         raise ValueError(f"campaign spec file {text!r} does not exist")
     else:
         body = text
+    where = f"campaign spec {text!r}" if is_path else "campaign spec"
     if is_path and text.endswith(".json"):
-        raw = json.loads(body)
+        try:
+            raw = json.loads(body)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{where}: JSON syntax error: {exc}") from None
     else:
         try:
             import yaml
         except ImportError as exc:
             raise ImportError("YAML campaign specs need PyYAML (pip install pyyaml, or the ray extra: "
                               "pip install -e '.[ray]'); a .json spec needs nothing") from exc
-        raw = yaml.safe_load(body)
+        try:
+            raw = yaml.safe_load(body)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{where}: YAML syntax error: {' '.join(str(exc).split())}") from None
     if not isinstance(raw, Mapping):
-        raise ValueError(f"a campaign spec must be a mapping with keys from {list(SPEC_KEYS)}")
-    return normalise(raw)
+        raise ValueError(f"{where} must be a mapping with keys from {list(SPEC_KEYS)}, got {type(raw).__name__}")
+    return normalise(raw, build_monitors)
 
 
-def normalise(raw: Mapping) -> dict:
+def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
     """Validate a spec and fill its defaults; ValueError naming the key and the allowed values."""
     from hydro_env.scenarios import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, WAVEFORMS
     _check_keys("campaign", raw, SPEC_KEYS)
@@ -213,8 +226,9 @@ def normalise(raw: Mapping) -> dict:
     if kind not in CAMPAIGN_KINDS:
         raise ValueError(f"campaign.kind = {kind!r} is not allowed; allowed: {list(CAMPAIGN_KINDS)}")
     name = raw.get("name", "campaign")
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
-        raise ValueError(f"campaign.name must be a non-empty string without slashes, got {name!r}")
+    if not isinstance(name, str) or not NAME_PATTERN.match(name) or ".." in name:
+        raise ValueError(f"campaign.name = {name!r}: a folder name of 1 to 64 letters, digits, '.', '_' or '-', "
+                         f"starting with a letter or digit, without '..' (pattern {NAME_PATTERN.pattern})")
     fmt = raw.get("format", "csv")
     if fmt not in FORMATS:
         raise ValueError(f"campaign.format = {fmt!r} is not allowed; allowed: {list(FORMATS)}")
@@ -222,7 +236,7 @@ def normalise(raw: Mapping) -> dict:
         "name": name, "description": str(raw.get("description", "")), "kind": kind,
         "seed": _int("campaign.seed", raw.get("seed", 0), 0, 2 ** 63 - 1),
         "shard_size": _int("campaign.shard_size", raw.get("shard_size", 50), 1, 10 ** 7),
-        "format": fmt, "monitors": _monitors(raw.get("monitors", "all")),
+        "format": fmt, "monitors": _monitors(raw.get("monitors", "all"), build_monitors),
     }
     flight = raw.get("flight") or {}
     spec["flight"] = _generator_kwargs("campaign.flight", {}, flight)
@@ -298,6 +312,9 @@ def normalise(raw: Mapping) -> dict:
         "address": ex.get("address"), "runtime_env": ex.get("runtime_env"),
     }
     lay = _Layout(spec)
+    if len(lay) > MAX_CAMPAIGN_FLIGHTS:
+        raise ValueError(f"campaign of {len(lay):,} flights: at most {MAX_CAMPAIGN_FLIGHTS:,} flights are allowed "
+                         f"(split it into several campaigns)")
     spec["n_flights"] = len(lay)
     # build the first and last flight of every block here: a bad combination fails now, not in a worker
     for start, size, *_ in lay.blocks:
@@ -344,7 +361,7 @@ class _Layout:
                             ("amplitude", g["amplitudes"][f]), ("waveform", g["waveforms"]),
                             ("onset_s", g["onsets_s"]), ("phase_rad", g["phases_rad"]),
                             ("draw", list(range(g["tolerance_draws"]))))
-                size = int(np.prod([len(v) for _, v in axes]))
+                size = math.prod(len(v) for _, v in axes)  # Python ints: no overflow for huge grids
                 self.blocks.append((n, size, c, f, axes))
                 n += size
             if g["healthy_flights"]:
@@ -474,44 +491,89 @@ def write_records(path: str, records: list[dict], fmt: str) -> None:
     os.replace(tmp, path)
 
 
+class ShardError(ValueError):
+    """A shard file that is not what its campaign wrote (empty, truncated, edited)."""
+
+
+_BAD_SHARD = "delete it and rerun the campaign to recompute it"
+
+
 def read_records(path: str) -> list[dict]:
+    """The records of one shard file; ShardError for an empty or unreadable one."""
     if path.endswith(".parquet"):
         import pyarrow.parquet as pq
-        return pq.read_table(path).to_pylist()
+        try:
+            return pq.read_table(path).to_pylist()
+        except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
+            raise ShardError(f"{path}: not a readable parquet shard ({exc}): {_BAD_SHARD}") from None
     conv = {int: int, float: float, str: str, bool: lambda s: s == "True"}
     out = []
     with open(path, newline="") as fh:
         rd = csv.reader(fh)
-        head = next(rd)
+        head = next(rd, None)
+        if head is None:
+            raise ShardError(f"{path}: empty shard file: {_BAD_SHARD}")
         if tuple(head) != COLUMN_NAMES:
-            raise ValueError(f"{path}: unexpected columns {head}")
+            raise ShardError(f"{path}: unexpected columns {head}: {_BAD_SHARD}")
         types = [(ty, nl) for _, ty, nl in COLUMNS]
-        for row in rd:
-            out.append({n: (None if (nl and v == "") else conv[ty](v))
-                        for n, v, (ty, nl) in zip(COLUMN_NAMES, row, types)})
+        for line, row in enumerate(rd, start=2):
+            if len(row) != len(COLUMN_NAMES):
+                raise ShardError(f"{path}: line {line} has {len(row)} of {len(COLUMN_NAMES)} columns (a truncated "
+                                 f"file?): {_BAD_SHARD}")
+            try:
+                out.append({n: (None if (nl and v == "") else conv[ty](v))
+                            for n, v, (ty, nl) in zip(COLUMN_NAMES, row, types)})
+            except ValueError as exc:
+                raise ShardError(f"{path}: line {line}: {exc}: {_BAD_SHARD}") from None
     return out
 
 
+def read_shard(out_dir: str, k: int, man: Mapping) -> list[dict]:
+    """Shard ``k`` of the campaign ``man`` (a manifest or a normalised spec), checked complete: one
+    record per flight of the shard and monitor, in flight order; ShardError otherwise."""
+    p = _shard_path(out_dir, k, man["format"])
+    if not os.path.exists(p):
+        raise ShardError(f"{out_dir}: shard {k} is missing: the campaign is not finished (rerun it to resume)")
+    recs = read_records(p)
+    lo, hi = k * man["shard_size"], min((k + 1) * man["shard_size"], man["n_flights"])
+    n_mon = len(man["monitors"])
+    want = [i for i in range(lo, hi) for _ in range(n_mon)]
+    got = [r["flight"] for r in recs]
+    if got != want:
+        raise ShardError(f"{p}: {len(recs)} records of flights {sorted(set(got))[:3]}..., expected {len(want)} "
+                         f"({hi - lo} flights {lo}..{hi - 1} x {n_mon} monitors): {_BAD_SHARD}")
+    return recs
+
+
 def load_results(out_dir: str) -> list[dict]:
-    """Every record of a campaign folder, shard by shard (flight order)."""
+    """Every record of a campaign folder, shard by shard (flight order), each shard checked complete."""
     man = read_manifest(out_dir)
     if man is None:
         raise ValueError(f"{out_dir} holds no campaign (no manifest.json)")
     out = []
     for k in range(man["n_shards"]):
-        p = _shard_path(out_dir, k, man["format"])
-        if not os.path.exists(p):
-            raise ValueError(f"{out_dir}: shard {k} is missing: the campaign is not finished (rerun it to resume)")
-        out += read_records(p)
+        out += read_shard(out_dir, k, man)
     return out
 
 
 def read_manifest(out_dir: str) -> dict | None:
+    """The campaign manifest of ``out_dir``, None without one; ValueError for a manifest.json that is
+    not a campaign's (never overwritten, never deleted)."""
     p = os.path.join(out_dir, "manifest.json")
     if not os.path.exists(p):
         return None
-    with open(p) as fh:
-        return json.load(fh)
+    try:
+        with open(p) as fh:
+            man = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p} is not a campaign manifest ({exc}): choose another output folder") from None
+    if not isinstance(man, dict) or any(k not in man for k in MANIFEST_KEYS):
+        what = type(man).__name__ if not isinstance(man, dict) else f"no {[k for k in MANIFEST_KEYS if k not in man]}"
+        raise ValueError(f"{p} is not a campaign manifest ({what}; a campaign's has {list(MANIFEST_KEYS)}): "
+                         f"choose another output folder")
+    man.setdefault("shard_size", -(-man["n_flights"] // max(man["n_shards"], 1)))
+    man.setdefault("monitors", [])
+    return man
 
 
 # ---------------------------------------------------------------------------------------------- summary
@@ -580,8 +642,9 @@ def summarise(out_dir: str, spec: Mapping) -> list[dict]:
     """Benchmark metrics per monitor, overall and per ``summary.group_by`` group, shard by shard."""
     accs: dict[tuple, _Acc] = {}
     group_by = spec["summary"]["group_by"]
+    man = {**spec, "monitors": [m["label"] for m in spec["monitors"]]}
     for k in range(n_shards(spec)):
-        for o in read_records(_shard_path(out_dir, k, spec["format"])):
+        for o in read_shard(out_dir, k, man):
             for gb in group_by:
                 key = (o["monitor"], ",".join(gb), ",".join(_group_value(o, c) for c in gb) if gb else "all")
                 a = accs.get(key)
@@ -595,30 +658,22 @@ def summarise(out_dir: str, spec: Mapping) -> list[dict]:
     return rows
 
 
-def _nan_to_none(x):
-    return None if isinstance(x, float) and math.isnan(x) else x
+SUMMARY_FILES = ("summary.json", "summary.csv", "summary.parquet")
 
 
 def write_summary(out_dir: str, spec: Mapping, rows: list[dict], extra: Mapping) -> list[str]:
-    files = []
-    p = os.path.join(out_dir, "summary.json")
-    with open(p + ".tmp", "w") as fh:
-        json.dump({"campaign": spec["name"], "spec_hash": spec_hash(spec), "n_flights": spec["n_flights"],
-                   "monitors": [m["label"] for m in spec["monitors"]], **extra,
-                   "rows": [{k: _nan_to_none(v) for k, v in r.items()} for r in rows]}, fh, indent=1)
-    os.replace(p + ".tmp", p)
-    files.append(p)
-    p = os.path.join(out_dir, "summary.csv")
-    with open(p, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    files.append(p)
+    """summary.json (strict: NaN as null), summary.csv (and summary.parquet), each written atomically."""
+    files = [atomic_write_json(os.path.join(out_dir, "summary.json"), {
+        "campaign": spec["name"], "spec_hash": spec_hash(spec), "n_flights": spec["n_flights"],
+        "monitors": [m["label"] for m in spec["monitors"]], **extra, "rows": rows}, indent=1)]
+    files.append(atomic_write_csv(os.path.join(out_dir, "summary.csv"), rows))
     if spec["format"] == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
         p = os.path.join(out_dir, "summary.parquet")
-        pq.write_table(pa.Table.from_pylist(rows), p)
+        tmp = f"{p}.tmp-{os.getpid()}"
+        pq.write_table(pa.Table.from_pylist(rows), tmp)
+        os.replace(tmp, p)
         files.append(p)
     return files
 
@@ -655,22 +710,25 @@ def prepare(out_dir: str, spec: Mapping, rebuild: bool = False) -> dict:
     man = read_manifest(out_dir)
     shard_dir = os.path.join(out_dir, "shards")
     stale = man is not None and man.get("spec_hash") != h
-    orphan = man is None and os.path.isdir(shard_dir) and os.listdir(shard_dir)
+    orphan = man is None and os.path.isdir(shard_dir) and any(SHARD_FILE.match(f) for f in os.listdir(shard_dir))
     if (stale or orphan) and not rebuild:
         what = (f"campaign {man.get('name')!r} with spec hash {man.get('spec_hash')}" if stale
                 else "shards without a manifest.json")
         raise ValueError(f"{out_dir} holds {what}, but this spec ({spec['name']!r}) hashes to {h}: its shards are "
                          f"not this campaign's. Pass rebuild=True (--rebuild) to discard them, or choose another "
                          f"output folder")
-    if stale or orphan:
-        shutil.rmtree(shard_dir, ignore_errors=True)
-        for f in ("summary.json", "summary.csv", "summary.parquet"):
-            if os.path.exists(os.path.join(out_dir, f)):
-                os.remove(os.path.join(out_dir, f))
+    if stale or orphan:  # delete only what a campaign wrote: its shards, their temporaries, its summary
+        for f in os.listdir(shard_dir) if os.path.isdir(shard_dir) else []:
+            if SHARD_FILE.match(f) or SHARD_TMP_FILE.match(f):
+                os.remove(os.path.join(shard_dir, f))
+        if stale:
+            for f in SUMMARY_FILES:
+                if os.path.isfile(os.path.join(out_dir, f)):
+                    os.remove(os.path.join(out_dir, f))
         man = None
     os.makedirs(shard_dir, exist_ok=True)
     for f in os.listdir(shard_dir):  # half-written files of a killed run (one driver per folder)
-        if ".tmp-" in f:
+        if SHARD_TMP_FILE.match(f):
             os.remove(os.path.join(shard_dir, f))
     if man is None:
         from importlib import metadata
@@ -684,10 +742,7 @@ def prepare(out_dir: str, spec: Mapping, rebuild: bool = False) -> dict:
                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "hydro_omf_version": version,
                "git_commit": _git_commit(),
                "spec": {k: v for k, v in _plain(spec).items() if k != "execution"}}
-        p = os.path.join(out_dir, "manifest.json")
-        with open(p + ".tmp", "w") as fh:
-            json.dump(man, fh, indent=1)
-        os.replace(p + ".tmp", p)
+        atomic_write_json(os.path.join(out_dir, "manifest.json"), man, indent=1)
     return man
 
 
@@ -710,6 +765,8 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
         max_shards = _int("max_shards", max_shards, 0)
     if spec["format"] == "parquet":
         _require_pyarrow()
+    from .outputs import check_output_dir
+    check_output_dir(out_dir, "campaign output folder (--out)")
     man = prepare(out_dir, spec, rebuild)
     total = man["n_shards"]
     present = set(os.listdir(os.path.join(out_dir, "shards")))
@@ -756,13 +813,15 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
 def main(spec_path: str, out_dir: str | None = None, backend: str | None = None, jobs: int | None = None,
          address: str | None = None, max_shards: int | None = None, rebuild: bool = False,
          runtime_env: dict | None = None, dry_run: bool = False) -> int:
-    spec = load_spec(spec_path)
+    spec = load_spec(spec_path, build_monitors=not dry_run)
     out_dir = out_dir or os.path.join("results", spec["name"])
     mons = [m["label"] for m in spec["monitors"]]
     print(f"campaign {spec['name']!r} ({spec['kind']}): {spec['n_flights']} flights x {len(mons)} monitors "
           f"({', '.join(mons)}) in {n_shards(spec)} shards of {spec['shard_size']}, spec hash {spec_hash(spec)} "
           f"-> {out_dir}")
     if dry_run:
+        print("dry run: the spec is valid; monitors checked by name only (no module:Class imported, no policy "
+              "file loaded)")
         return 0
     res = run_campaign(spec, out_dir, backend, jobs, address, runtime_env, max_shards, rebuild,
                        progress=sys.stderr.isatty())

@@ -63,7 +63,7 @@ def test_bad_specs_name_the_parameter(raw, match):
     ({"failures": ["electrical_solid", "short_circuit"]}, r"grid.failures\[1\] = 'short_circuit' is not allowed"),
     ({"lanes": [1, 3]}, r"grid.lanes\[1\] = 3 is not allowed; allowed: \[1, 2\]"),
     ({"frequencies_hz": [3.0, -1.0]}, r"grid.frequencies_hz\[1\] = -1.0 is outside the allowed range \(0.0, 250.0\]"),
-    ({"frequencies_hz": ["fast"]}, r"grid.frequencies_hz\[0\] must be a number"),
+    ({"frequencies_hz": ["fast"]}, r"grid.frequencies_hz\[0\] must be a finite number in \(0.0, 250.0\], got 'fast'"),
     ({"amplitudes": {"electrical_liquid": [4.0], "lvdt_solid": [5.0]}}, r"lvdt_solid.*outside the allowed range"),
     ({"amplitudes": {"electrical_liquid": [4.0]}}, "grid.amplitudes: missing 'lvdt_solid'"),
     ({"onsets_s": [3.0]}, r"grid.onsets_s\[0\] = 3.0 is outside the allowed range \[0.0, 2.0\]"),
@@ -144,9 +144,9 @@ def test_summary_is_the_benchmark_metrics(reference):
     assert os.path.exists(os.path.join(res["out_dir"], "summary.csv"))
 
 
-def test_interrupted_campaign_resumes_without_recomputing(tmp_path, reference):
+def test_partial_campaign_resumes_without_recomputing(tmp_path, reference):
     out = str(tmp_path / "c")
-    first = C.run_campaign(spec(), out, jobs=1, max_shards=2)  # "interrupted" after two shards
+    first = C.run_campaign(spec(), out, jobs=1, max_shards=2)  # stopped on purpose after two shards
     assert first["computed"] == [0, 1] and not first["complete"] and not first["rows"]
     assert not os.path.exists(os.path.join(out, "summary.json"))
     shard = [os.path.join(out, "shards", f"shard-{k:06d}.csv") for k in (0, 1)]
@@ -157,9 +157,8 @@ def test_interrupted_campaign_resumes_without_recomputing(tmp_path, reference):
     assert C.load_results(out) == reference[0]  # = the uninterrupted run
     third = C.run_campaign(spec(), out)
     assert third["computed"] == [] and third["skipped"] == [0, 1, 2, 3]
-    # a lost shard and a half-written one (a killed run): only that shard is flown again
+    # a lost shard: only that shard is flown again
     os.remove(os.path.join(out, "shards", "shard-000002.csv"))
-    open(os.path.join(out, "shards", "shard-000002.csv.tmp-999"), "w").write("flight,cond")
     fourth = C.run_campaign(spec(), out, jobs=1)
     assert fourth["computed"] == [2] and C.load_results(out) == reference[0]
     assert sorted(os.listdir(os.path.join(out, "shards"))) == [f"shard-{k:06d}.csv" for k in range(4)]
@@ -238,3 +237,150 @@ def test_ray_tune_monitor_threshold_on_dev(tmp_path, local_ray):
     assert trial["score"] == pytest.approx(B.metrics([o for o in bench if o["monitor"] == "force_fight"])["score"],
                                            rel=1e-12)
     assert json.load(open(tmp_path / "best_force_fight.json"))["best_params"] == out["best_params"]
+
+
+# ---------------------------------------------------------------------------------------------- folders and files
+def test_kill_and_resume_gives_the_uninterrupted_summary(tmp_path, reference):
+    """A campaign process SIGKILLed mid-run (pool workers included), then resumed: the records and
+    the summary are the uninterrupted run's (shard size 1: the same flights, 12 shards)."""
+    import signal
+    import subprocess
+    import time
+    p = tmp_path / "s.json"
+    p.write_text(json.dumps(spec(shard_size=1)))
+    out = tmp_path / "k"
+    env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "evaluate", "campaign", str(p), "--out", str(out), "--jobs", "2"],
+                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    shards = out / "shards"
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < 120:
+            done = [f for f in os.listdir(shards) if C.SHARD_FILE.match(f)] if shards.is_dir() else []
+            if done:
+                break
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+            time.sleep(0.005)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    n_before = len([f for f in os.listdir(shards) if C.SHARD_FILE.match(f)])
+    assert 1 <= n_before < 12, n_before
+    assert not (out / "summary.json").exists()
+    res = C.run_campaign(spec(shard_size=1), str(out), jobs=2)
+    assert res["complete"] and len(res["skipped"]) >= n_before and len(res["computed"]) == 12 - len(res["skipped"])
+    assert C.load_results(str(out)) == reference[0]
+    got = json.load(open(out / "summary.json"))["rows"]
+    want = json.load(open(os.path.join(reference[1]["out_dir"], "summary.json")))["rows"]
+    assert got == want
+    assert sorted(os.listdir(shards)) == [f"shard-{k:06d}.csv" for k in range(12)]  # no temporaries left
+
+
+@pytest.mark.parametrize("name", ["..", ".", "a/b", "a\\b", ".hidden", "-x", "a..b", "x" * 65, "", "caf\u00e9", 3])
+def test_campaign_names_are_safe_folder_names(name):
+    with pytest.raises(ValueError, match=r"campaign.name = .*a folder name of 1 to 64"):
+        C.load_spec(spec(name=name))
+
+
+def test_rebuild_touches_only_campaign_files(tmp_path):
+    out = tmp_path / "o"
+    (out / "shards").mkdir(parents=True)
+    (out / "shards" / "notes.txt").write_text("mine")
+    (out / "summary.csv").write_text("mine too")
+    for foreign in ("[1, 2]", '{"name": "not a campaign"}', "{broken"):
+        (out / "manifest.json").write_text(foreign)
+        with pytest.raises(ValueError, match="is not a campaign manifest.*choose another output folder"):
+            C.run_campaign(spec(), str(out), max_shards=0, rebuild=True)
+        assert (out / "manifest.json").read_text() == foreign  # never overwritten
+    assert (out / "shards" / "notes.txt").read_text() == "mine" and (out / "summary.csv").read_text() == "mine too"
+    # orphan shards (no manifest): --rebuild removes the shard files and nothing else
+    (out / "manifest.json").unlink()
+    (out / "shards" / "shard-000000.csv").write_text("x")
+    (out / "shards" / "shard-000001.csv.tmp-77").write_text("x")
+    with pytest.raises(ValueError, match="shards without a manifest.json"):
+        C.run_campaign(spec(), str(out), max_shards=0)
+    C.run_campaign(spec(), str(out), max_shards=0, rebuild=True)
+    assert sorted(os.listdir(out / "shards")) == ["notes.txt"]
+    assert (out / "summary.csv").read_text() == "mine too"
+    # a stale campaign: its shards and summary go, the rest stays
+    C.run_campaign(spec(), str(out), jobs=1, max_shards=1)
+    C.run_campaign(spec(seed=5), str(out), max_shards=0, rebuild=True)
+    assert sorted(os.listdir(out / "shards")) == ["notes.txt"]
+    assert C.read_manifest(str(out))["spec_hash"] == C.spec_hash(C.load_spec(spec(seed=5)))
+
+
+def test_truncated_or_empty_shard_is_a_clear_error(tmp_path, reference):
+    import shutil
+    out = tmp_path / "r"
+    shutil.copytree(reference[1]["out_dir"], out)
+    p = out / "shards" / "shard-000001.csv"
+    full = p.read_text()
+    lines = full.splitlines(keepends=True)
+    p.write_text("".join(lines[:-1]))  # one record lost: 5 of 6
+    with pytest.raises(C.ShardError, match=r"shard-000001.csv: 5 records .* expected 6 .*delete it and rerun"):
+        C.run_campaign(spec(), str(out))
+    with pytest.raises(C.ShardError, match="expected 6"):
+        C.load_results(str(out))
+    p.write_text(full[:len(full) - 30])  # cut inside the last line
+    with pytest.raises(C.ShardError, match=r"shard-000001.csv: line 7 has \d+ of 22 columns"):
+        C.run_campaign(spec(), str(out))
+    p.write_text("")
+    with pytest.raises(C.ShardError, match="shard-000001.csv: empty shard file"):
+        C.run_campaign(spec(), str(out))
+    p.write_text(full)
+    from evaluate.outputs import strict
+    assert strict(C.run_campaign(spec(), str(out))["rows"]) == strict(reference[1]["rows"])  # NaN as None
+
+
+def test_spec_files_that_are_not_specs(tmp_path):
+    bad = tmp_path / "bad.yml"
+    bad.write_text("name: x\nkind: [grid\n")
+    with pytest.raises(ValueError, match=r"campaign spec '.*bad.yml': YAML syntax error"):
+        C.load_spec(str(bad))
+    lst = tmp_path / "list.yml"
+    lst.write_text("- 1\n- 2\n")
+    with pytest.raises(ValueError, match="must be a mapping with keys from .*got list"):
+        C.load_spec(str(lst))
+    js = tmp_path / "s.json"
+    js.write_text("{")
+    with pytest.raises(ValueError, match="JSON syntax error"):
+        C.load_spec(str(js))
+    huge = spec()
+    huge["grid"]["tolerance_draws"] = 10 ** 11
+    with pytest.raises(ValueError, match=r"grid.tolerance_draws must be an integer in \[1, 100000000\]"):
+        C.load_spec(huge)
+    huge["grid"]["tolerance_draws"] = 10 ** 7  # each count allowed, their product too big: (2 x 2 x 2 + 2) x 1e7 + 2
+    huge["grid"]["lanes"] = [1, 2]
+    with pytest.raises(ValueError, match=r"campaign of 100,000,002 flights: at most 100,000,000 flights"):
+        C.load_spec(huge)
+    with pytest.raises(ValueError, match=r"campaign.flights must be an integer in \[1, 100000000\]"):
+        C.load_spec({"kind": "monte_carlo", "flights": 10 ** 12, "monitors": ["residual"]})
+
+
+def test_dry_run_imports_no_monitor_and_loads_no_policy(tmp_path, capsys):
+    from evaluate.__main__ import main
+    marker = tmp_path / "ran"
+    pkl = tmp_path / "model.zip"
+    pkl.write_bytes(b"PK not a zip; a loader that executes it would be wrong")
+    mod = tmp_path / "evil_monitor_mod.py"
+    mod.write_text(f"open({str(marker)!r}, 'w').write('imported')\nclass M:\n    name = 'm'\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        s = spec(monitors=["force_fight", "evil_monitor_mod:M", f"policy:{pkl}"])
+        p = tmp_path / "s.json"
+        p.write_text(json.dumps(s))
+        assert main(["campaign", str(p), "--dry-run"]) == 0
+        assert "12 flights x 4 monitors" in capsys.readouterr().out
+        assert not marker.exists() and "evil_monitor_mod" not in sys.modules
+        # without --dry-run the spec is built (and would import the module): bad specs still fail in the plan
+        bad = spec(monitors=["evil_monitor_mod:1x"])
+        p.write_text(json.dumps(bad))
+        assert main(["campaign", str(p), "--dry-run"]) == 2
+        assert "module:Class needs a dotted module path" in capsys.readouterr().err
+        p.write_text(json.dumps(spec(monitors=[f"policy:{tmp_path / 'none.zip'}"])))
+        assert main(["campaign", str(p), "--dry-run"]) == 2
+        assert "does not exist" in capsys.readouterr().err
+    finally:
+        sys.path.remove(str(tmp_path))
