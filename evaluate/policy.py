@@ -2,9 +2,16 @@
 
 ``PolicyMonitor("run/model.zip")`` loads the model and what ``python -m train`` saves beside it:
 
-* ``config.yml`` (the resolved training config): the algorithm (PPO, RecurrentPPO or DQN; without
-  the file each is tried in turn), the env's ``window_frames`` / ``decision_frames`` and ``frame_stack``;
-* ``vecnormalize.pkl``: the observation-normalisation statistics (used when ``norm_obs`` was on).
+* ``config.yml`` (the resolved training config, required): the algorithm (PPO, RecurrentPPO or
+  DQN), the policy class and its ``policy_kwargs``, the env's ``window_frames`` /
+  ``decision_frames``, ``features`` and ``frame_stack``;
+* ``vecnormalize.json``: the observation-normalisation statistics (used when ``norm_obs`` was on).
+
+Loading executes nothing from the files (docs/security.md): the zip is read here, not by SB3's
+``load`` (whose ``data`` entries marked ``:serialized:`` are cloudpickled objects, i.e. code): the
+policy is rebuilt from config.yml, the weights come from ``policy.pth`` through
+``torch.load(weights_only=True)`` and the statistics are JSON. A legacy ``vecnormalize.pkl`` (a
+pickle) is refused; :func:`convert_legacy_norm_stats` turns one into JSON, for trusted files only.
 
 The benchmark flies every policy in the default ``HydroOMF/ElevatorOMF-v0`` (10 frames a step, a
 10-frame window). A policy trained with a longer ``window_frames`` sees exactly the observation its
@@ -16,6 +23,9 @@ zeros before the first one) is replayed the same way. Actions are deterministic.
 """
 from __future__ import annotations
 
+import io
+import json
+import math
 import os
 
 import numpy as np
@@ -36,24 +46,173 @@ def _read_config(path: str) -> dict | None:
     return cfg if isinstance(cfg, dict) else None
 
 
-def load_model(path: str, algo: str | None = None):
-    """An SB3 model from ``path``: the class of ``algo`` when known, else PPO, DQN, RecurrentPPO in turn."""
-    order = [algo] if algo else ["ppo", "dqn", "recurrent-ppo"]
-    errors = []
-    for a in order:
-        if a not in ALGO_CLASSES:
-            raise ValueError(f"unknown algorithm {a!r} for {path!r}; allowed: {sorted(ALGO_CLASSES)}")
-        mod, cls = ALGO_CLASSES[a]
+NORM_STATS_FILE = "vecnormalize.json"
+LEGACY_NORM_STATS_FILE = "vecnormalize.pkl"
+NORM_STATS_FORMAT = "hydro-omf/vecnormalize/1"
+
+
+def read_sb3_zip(path: str) -> tuple[dict, dict]:
+    """(data, policy state_dict) of an SB3 model zip, executing nothing: ``data`` is the zip's JSON
+    without its ``:serialized:`` (cloudpickled) values, which are replaced by their readable keys
+    (e.g. a space's ``_shape``); the weights are read with ``torch.load(weights_only=True)``."""
+    import zipfile
+
+    import torch
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise ValueError(f"{path!r} is not an SB3 model zip ({exc})") from None
+    with zf:
+        names = set(zf.namelist())
+        missing = [n for n in ("data", "policy.pth") if n not in names]
+        if missing:
+            raise ValueError(f"{path!r} is not an SB3 model zip: no {missing} entry")
         try:
-            m = __import__(mod, fromlist=[cls])
-        except ImportError as exc:
-            errors.append(f"{cls}: {exc}")
-            continue
+            data = json.loads(zf.read("data").decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path!r}: the 'data' entry is not JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path!r}: the 'data' entry is not a JSON object")
         try:
-            return getattr(m, cls).load(path, device="cpu")
-        except Exception as exc:  # noqa: BLE001 - try the next algorithm
-            errors.append(f"{cls}: {exc}")
-    raise ValueError(f"cannot load {path!r} as an SB3 policy ({', '.join(order)}): {errors}")
+            state = torch.load(io.BytesIO(zf.read("policy.pth")), map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - weights_only refuses anything but tensors and plain data
+            raise ValueError(f"{path!r}: policy.pth is not a plain tensor state_dict ({exc})") from None
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ValueError(f"{path!r}: policy.pth is not a state_dict of tensors")
+    plain = {k: ({kk: vv for kk, vv in v.items() if kk != ":serialized:"} if isinstance(v, dict) else v)
+             for k, v in data.items()}
+    return plain, state
+
+
+def observation_size(cfg: dict) -> int:
+    """Observation values the policy of a run takes (window, extra features, frame stack)."""
+    ek = cfg.get("env_kwargs") or {}
+    n = int(ek.get("window_frames", BENCH_WINDOW_FRAMES)) * N_FEATURES
+    if cfg.get("features"):
+        n += _n_extra(cfg["features"])
+    return n * int(cfg.get("frame_stack", 1) or 1)
+
+
+def load_model(path: str, cfg: dict):
+    """The SB3 model at ``path``, rebuilt from its run's resolved config ``cfg`` (config.yml) and the
+    zip's weights, without executing anything stored in the zip (:func:`read_sb3_zip`). Inference
+    only: the optimizer is fresh, a DQN's replay buffer is empty (one transition)."""
+    from gymnasium import spaces
+    algo = cfg.get("algo")
+    if algo not in ALGO_CLASSES:
+        raise ValueError(f"{path!r}: config.yml algo = {algo!r}; allowed: {sorted(ALGO_CLASSES)}")
+    mod, name = ALGO_CLASSES[algo]
+    cls = getattr(__import__(mod, fromlist=[name]), name)
+    from train import config as TC
+    data, state = read_sb3_zip(path)
+    n_obs = observation_size(cfg)
+    saved = (data.get("observation_space") or {}).get("_shape")
+    if saved is not None and list(saved) != [n_obs]:
+        raise ValueError(f"{path!r}: the model takes observations of shape {saved}, its config.yml gives [{n_obs}] "
+                         f"(window_frames, features, frame_stack): config.yml does not belong to this model")
+    policy = cfg.get("policy") or ("MlpLstmPolicy" if algo == "recurrent-ppo" else "MlpPolicy")
+    if policy in TC.CUSTOM_POLICIES:
+        from train.policies import CUSTOM_POLICIES
+        policy = CUSTOM_POLICIES[policy]
+    elif policy not in cls.policy_aliases:
+        raise ValueError(f"{path!r}: config.yml policy = {policy!r}; allowed for {name}: "
+                         f"{sorted(cls.policy_aliases) + sorted(TC.CUSTOM_POLICIES)}")
+    kw = TC.algo_kwargs(cfg)
+    if algo == "dqn":
+        kw["buffer_size"] = 1  # inference: no replay memory
+    try:
+        model = cls(policy, env=None, device="cpu", _init_setup_model=False, **kw)
+        model.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        model.action_space = spaces.Discrete(3)
+        model.n_envs = 1
+        model._setup_model()
+        model.policy.load_state_dict(state, strict=True)
+    except (TypeError, RuntimeError) as exc:  # config.yml and weights that do not fit together
+        raise ValueError(f"{path!r}: cannot rebuild the {name} policy from config.yml ({exc})") from None
+    model.num_timesteps = int(data.get("num_timesteps", 0)) if isinstance(data.get("num_timesteps"), int) else 0
+    model.policy.set_training_mode(False)
+    return model
+
+
+# ------------------------------------------------------------------ normalisation statistics (JSON)
+class RunningStats:
+    """Mean / variance / count of VecNormalize's RunningMeanStd, as plain arrays (float64)."""
+
+    def __init__(self, mean, var, count: float):
+        self.mean, self.var, self.count = np.asarray(mean, np.float64), np.asarray(var, np.float64), float(count)
+
+
+def norm_stats_dict(vn) -> dict:
+    """The statistics and settings of a VecNormalize (what its pickle would hold) as plain data."""
+    def rms(r):
+        return {"mean": np.asarray(r.mean, np.float64).tolist(), "var": np.asarray(r.var, np.float64).tolist(),
+                "count": float(r.count)}
+    return {"format": NORM_STATS_FORMAT, "norm_obs": bool(vn.norm_obs), "norm_reward": bool(vn.norm_reward),
+            "clip_obs": float(vn.clip_obs), "clip_reward": float(vn.clip_reward), "gamma": float(vn.gamma),
+            "epsilon": float(vn.epsilon), "obs_rms": rms(vn.obs_rms), "ret_rms": rms(vn.ret_rms)}
+
+
+def save_norm_stats(vn, path: str) -> str:
+    """``vn``'s statistics as JSON at ``path`` (atomically; floats round-trip exactly)."""
+    from .outputs import atomic_write_json
+    return atomic_write_json(path, norm_stats_dict(vn), indent=None)
+
+
+def load_norm_stats(path: str) -> dict:
+    """The statistics of :func:`save_norm_stats` (``obs_rms`` / ``ret_rms`` as :class:`RunningStats`),
+    checked: finite, variances >= 0, matching lengths; ValueError naming what is wrong."""
+    try:
+        with open(path) as fh:
+            d = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"normalisation statistics {path!r}: not readable JSON ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != NORM_STATS_FORMAT:
+        raise ValueError(f"{path!r} is not a {NORM_STATS_FORMAT!r} statistics file")
+    from hydro_env.checks import number
+    out = {"norm_obs": d.get("norm_obs"), "norm_reward": d.get("norm_reward")}
+    for k in ("norm_obs", "norm_reward"):
+        if not isinstance(out[k], bool):
+            raise ValueError(f"{path!r}: {k} must be true or false, got {out[k]!r}")
+    for k, lo in (("clip_obs", 0.0), ("clip_reward", 0.0), ("gamma", 0.0), ("epsilon", 0.0)):
+        out[k] = number(f"{path}: {k}", d.get(k), lo, math.inf, lo_open=True)
+    for k in ("obs_rms", "ret_rms"):
+        r = d.get(k)
+        if not isinstance(r, dict):
+            raise ValueError(f"{path!r}: {k} must be an object with mean, var, count")
+        try:
+            mean, var = np.asarray(r.get("mean"), np.float64), np.asarray(r.get("var"), np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{path!r}: {k}.mean / {k}.var must be numbers or lists of numbers") from None
+        if mean.shape != var.shape or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0)):
+            raise ValueError(f"{path!r}: {k}: mean and var must be finite, of one shape, var >= 0")
+        out[k] = RunningStats(mean, var, number(f"{path}: {k}.count", r.get("count"), 0.0))
+    return out
+
+
+def apply_norm_stats(vn, stats: dict) -> None:
+    """Put :func:`load_norm_stats` statistics into a VecNormalize (a resumed training run)."""
+    vn.norm_obs, vn.norm_reward = stats["norm_obs"], stats["norm_reward"]
+    vn.clip_obs, vn.clip_reward, vn.gamma, vn.epsilon = (stats[k] for k in ("clip_obs", "clip_reward", "gamma",
+                                                                               "epsilon"))
+    for k in ("obs_rms", "ret_rms"):
+        r = getattr(vn, k)
+        if np.shape(r.mean) != stats[k].mean.shape:
+            raise ValueError(f"{k}: statistics of shape {stats[k].mean.shape}, the env's are {np.shape(r.mean)}")
+        r.mean, r.var, r.count = stats[k].mean.copy(), stats[k].var.copy(), stats[k].count
+
+
+def convert_legacy_norm_stats(pkl_path: str, json_path: str | None = None, trusted: bool = False) -> str:
+    """Rewrite a legacy ``vecnormalize.pkl`` as ``vecnormalize.json`` (beside it by default).
+    Unpickling runs whatever code the file holds: trusted files only (``trusted=True``)."""
+    if not trusted:
+        raise ValueError(f"{pkl_path!r} is a pickle: reading it can run arbitrary code. Convert it only if you "
+                         f"trust the file: trusted=True (python -m train.export --convert-stats FILE "
+                         f"--trusted-pickle)")
+    import pickle
+    with open(pkl_path, "rb") as fh:
+        vn = pickle.load(fh)  # noqa: S301 - trusted files only, explicitly asked for
+    json_path = json_path or os.path.join(os.path.dirname(os.path.abspath(pkl_path)), NORM_STATS_FILE)
+    return save_norm_stats(vn, json_path)
 
 
 def _n_extra(features: str | None) -> int:
@@ -127,22 +286,30 @@ class PolicyMonitor:
     """A trained policy behind the monitor protocol (name, reset(seed), act(obs))."""
 
     def __init__(self, path: str):
-        if not os.path.exists(path):
+        if not os.path.isfile(path):
             raise ValueError(f"policy file {path!r} does not exist")
         folder = os.path.dirname(os.path.abspath(path))
         import torch
         # one observation per call: threads only contend with the benchmark's other worker processes
         torch.set_num_threads(1)
-        cfg = _read_config(os.path.join(folder, "config.yml")) or {}
-        model = load_model(path, cfg.get("algo"))
-        stats = os.path.join(folder, "vecnormalize.pkl")
+        cfg = _read_config(os.path.join(folder, "config.yml"))
+        if cfg is None:
+            raise ValueError(f"policy {path!r}: no config.yml beside it (the resolved training config the policy is "
+                             f"rebuilt from; python -m train writes it next to every model.zip)")
+        stats = os.path.join(folder, NORM_STATS_FILE)
         obs_rms, clip, eps = None, 10.0, 1e-8
         if os.path.exists(stats):
-            import pickle
-            with open(stats, "rb") as fh:
-                vn = pickle.load(fh)
-            if getattr(vn, "norm_obs", True):
-                obs_rms, clip, eps = vn.obs_rms, vn.clip_obs, vn.epsilon
+            st = load_norm_stats(stats)
+            if st["norm_obs"]:
+                obs_rms, clip, eps = st["obs_rms"], st["clip_obs"], st["epsilon"]
+        elif os.path.exists(os.path.join(folder, LEGACY_NORM_STATS_FILE)):
+            raise ValueError(f"policy {path!r}: its statistics are a pickle ({LEGACY_NORM_STATS_FILE}), which is not "
+                             f"loaded (unpickling can run code). If you trust the file, convert it once: python -m "
+                             f"train.export --convert-stats {os.path.join(folder, LEGACY_NORM_STATS_FILE)} "
+                             f"--trusted-pickle")
+        elif cfg.get("normalize") and (not isinstance(cfg["normalize"], dict) or cfg["normalize"].get("norm_obs", True)):
+            raise ValueError(f"policy {path!r}: trained with normalised observations, but {NORM_STATS_FILE} is missing")
+        model = load_model(path, cfg)
         env_kwargs = cfg.get("env_kwargs") or {}
         name = os.path.basename(folder) if os.path.basename(path) == "model.zip" else os.path.basename(path)
         self._setup(model, ObservationAdapter(env_kwargs.get("window_frames", BENCH_WINDOW_FRAMES),

@@ -14,6 +14,33 @@ from hydro_env.scenarios import ScenarioGenerator
 SHORT_GEN = {"duration_s": 2.0, "segment_duration_range_s": [0.3, 1.0]}
 
 
+def _probs(model, obs):
+    """Action probabilities (PPO / RecurrentPPO from a fresh LSTM state, every step an episode start)
+    or Q-values (DQN) of ``model`` on a batch of observations: what decides the action, not the
+    action itself (with P(keep) = 0.99 nearly every action is 0, on any weights)."""
+    import torch
+    with torch.no_grad():
+        o = torch.as_tensor(np.asarray(obs, np.float32))
+        pol = model.policy
+        if hasattr(pol, "q_net"):
+            return pol.q_net(o).numpy()
+        if hasattr(pol, "lstm_actor"):
+            lstm = pol.lstm_actor
+            zeros = torch.zeros(lstm.num_layers, len(o), lstm.hidden_size)
+            dist, _ = pol.get_distribution(o, (zeros, zeros), torch.ones(len(o)))
+            return dist.distribution.probs.numpy()
+        return pol.get_distribution(o).distribution.probs.numpy()
+
+
+def _assert_same_and_informative(p, q, other=None):
+    """p == q exactly; p varies over the observations (so equal p and q say something); and a
+    different policy ``other`` is told apart (the comparison would catch a wrong load)."""
+    np.testing.assert_array_equal(p, q)
+    assert np.ptp(p, axis=0).max() > 1e-6, "the outputs do not depend on the observation: nothing compared"
+    if other is not None:
+        assert np.abs(p - other).max() > 1e-7, "two different policies gave the same outputs"
+
+
 def _write(path, text):
     with open(path, "w") as fh:
         fh.write(text)
@@ -124,10 +151,11 @@ HydroOMF/ElevatorOMF-v0:
 def test_smoke_run_saves_a_policy_that_loads_and_acts(ppo_run):
     from evaluate.policy import PolicyMonitor
     model, out, info = ppo_run
-    for f in ("model.zip", "vecnormalize.pkl", "config.yml", "versions.json", "eval.jsonl", "best/model.zip",
-              "best/vecnormalize.pkl", "checkpoints/step_000001024/model.zip",
-              "checkpoints/step_000001024/vecnormalize.pkl", "checkpoints/step_000002048/config.yml"):
+    for f in ("model.zip", "vecnormalize.json", "config.yml", "versions.json", "eval.jsonl", "best/model.zip",
+              "best/vecnormalize.json", "checkpoints/step_000001024/model.zip",
+              "checkpoints/step_000001024/vecnormalize.json", "checkpoints/step_000002048/config.yml"):
         assert os.path.exists(os.path.join(out, f)), f
+    assert not any(f.endswith(".pkl") for _, _, fs in os.walk(out) for f in fs)  # no pickle to trust
     assert any(f.startswith("events") for _, _, fs in os.walk(os.path.join(out, "tb")) for f in fs)
     v = json.load(open(os.path.join(out, "versions.json")))
     for k in ("python", "numpy", "numba", "torch", "stable_baselines3", "gymnasium", "hydro_omf", "git_commit",
@@ -148,24 +176,26 @@ def test_smoke_run_saves_a_policy_that_loads_and_acts(ppo_run):
 
 
 def test_loaded_policy_acts_identically(ppo_run):
+    """The reloaded policy gives the live model's action probabilities on varied observations, with
+    the live normalisation statistics; a checkpoint of the same run (other weights) is told apart,
+    so this fails for a loader that drops the weights, the statistics or the architecture."""
     from evaluate.benchmark import fly, suite_scenarios
     from evaluate.policy import PolicyMonitor
-    _, out, _ = ppo_run
+    live, out, _ = ppo_run
     path = os.path.join(out, "model.zip")
     m1, m2 = PolicyMonitor(path), PolicyMonitor(path)
+    early = PolicyMonitor(os.path.join(out, "checkpoints", "step_000001024", "model.zip"))
     rng = np.random.default_rng(0)
-    obs = rng.normal(0, 0.3, size=(50, 90)).astype(np.float32)
-    m1.reset(), m2.reset()
-    first = [m1.act(o) for o in obs]
-    assert first == [m2.act(o) for o in obs]
-    m1.reset()
-    assert [m1.act(o) for o in obs] == first
+    raw = rng.normal(0, 1, size=(64, 180)).astype(np.float32)  # the training env's observations (20 frames)
+    vn = live.get_vec_normalize_env()
+    normed = vn.normalize_obs(raw)
+    p_live = _probs(live, normed)
+    adapted = np.stack([m1.adapter(o) for o in raw])  # the monitor's own normalisation (window 20 as given)
+    np.testing.assert_array_equal(adapted, normed)
+    _assert_same_and_informative(_probs(m1.model, adapted), p_live, _probs(early.model, adapted))
+    np.testing.assert_array_equal(_probs(m2.model, adapted), p_live)
     sc = suite_scenarios("smoke")[0]
     assert fly(m1, sc) == fly(m2, sc)
-    # the saved model and the live one agree on the training env's observations
-    live, _, _ = ppo_run
-    o = rng.normal(0, 1, size=(8, 180)).astype(np.float32)
-    np.testing.assert_array_equal(live.predict(o, deterministic=True)[0], m1.model.predict(o, deterministic=True)[0])
 
 
 def test_resume_continues_from_the_checkpoint(ppo_run, tmp_path):
@@ -181,10 +211,12 @@ def test_resume_continues_from_the_checkpoint(ppo_run, tmp_path):
     assert info["resumed_from"] == str(ck) and len(info["segments"]) == 2
     assert os.path.exists(run / "checkpoints" / "step_000003072" / "model.zip")
     # the normalisation statistics carried on from the checkpoint's, not from scratch
-    import pickle
-    before = pickle.load(open(run / "checkpoints" / "step_000001024" / "vecnormalize.pkl", "rb")).obs_rms.count
-    after = pickle.load(open(run / "vecnormalize.pkl", "rb")).obs_rms.count
-    assert after > before + 2000
+    from evaluate.policy import load_norm_stats
+    before = load_norm_stats(str(run / "checkpoints" / "step_000001024" / "vecnormalize.json"))["obs_rms"]
+    after = load_norm_stats(str(run / "vecnormalize.json"))["obs_rms"]
+    # on top of the checkpoint's: 2048 steps and the 4 envs' first observations (from scratch: 2052 alone)
+    assert after.count == pytest.approx(before.count + 2048 + 4, abs=1e-6)
+    assert np.abs(after.mean - before.mean).max() > 0
     with pytest.raises(ValueError, match="already at 3072 steps"):
         train(resume=str(run / "checkpoints" / "step_000003072" / "model.zip"), total_steps=3072, progress_bar=False)
 
@@ -196,26 +228,29 @@ def test_dqn_and_recurrent_ppo_smoke(tmp_path):
     env_kw = f"env_kwargs: {{scenario_generator: {json.dumps(SHORT_GEN)}}}\n"
     cfg = _write(tmp_path / "dqn.yml", "n_envs: 4\nlearning_starts: 100\nbuffer_size: 2000\nbatch_size: 32\n"
                  "train_freq: 4\ntarget_update_interval: 200\npolicy_kwargs: {net_arch: [16]}\n" + env_kw)
-    train("dqn", cfg, total_steps=600, out=str(tmp_path / "dqn"), eval_freq=0, checkpoint_freq=0, progress_bar=False)
-    algos = ["dqn"]
+    live = {"dqn": train("dqn", cfg, total_steps=600, out=str(tmp_path / "dqn"), eval_freq=0, checkpoint_freq=0,
+                         progress_bar=False)[0]}
     try:
         import sb3_contrib  # noqa: F401
         cfg = _write(tmp_path / "rppo.yml", "n_envs: 2\nn_steps: 32\nbatch_size: 32\nn_epochs: 1\n"
                      "policy_kwargs: {lstm_hidden_size: 8, net_arch: [8]}\n" + env_kw)
-        train("recurrent-ppo", cfg, total_steps=128, out=str(tmp_path / "recurrent-ppo"), eval_freq=0,
-              checkpoint_freq=0, progress_bar=False)
-        algos.append("recurrent-ppo")
+        live["recurrent-ppo"] = train("recurrent-ppo", cfg, total_steps=128, out=str(tmp_path / "recurrent-ppo"),
+                                      eval_freq=0, checkpoint_freq=0, progress_bar=False)[0]
     except ImportError:
         pass
     env = ElevatorOMFEnv(scenario_generator=ScenarioGenerator(duration_s=2.0, segment_duration_range_s=(0.3, 1.0)))
-    for algo in algos:
+    obs = np.random.default_rng(2).normal(0, 1, size=(32, 90)).astype(np.float32)
+    for algo in live:
         mon = PolicyMonitor(str(tmp_path / algo / "model.zip"))
         assert type(mon.model).__name__ == {"dqn": "DQN", "recurrent-ppo": "RecurrentPPO"}[algo]
+        # Q-values / probabilities of the reloaded model = the live one's, and they vary with the
+        # observation (actions alone are all 0 here, on any weights)
+        _assert_same_and_informative(_probs(mon.model, obs), _probs(live[algo], obs))
         acts = []
         for _ in range(2):
-            obs, _ = env.reset(seed=1)
+            o, _ = env.reset(seed=1)
             mon.reset()
-            acts.append([mon.act(obs)] + [mon.act(env.step(0)[0]) for _ in range(10)])
+            acts.append([mon.act(o)] + [mon.act(env.step(0)[0]) for _ in range(10)])
         assert acts[0] == acts[1]
 
 
@@ -226,9 +261,11 @@ def test_export_is_small_and_acts_the_same(ppo_run, tmp_path):
     d = export(os.path.join(out, "model.zip"), str(tmp_path / "exported"))
     assert os.path.getsize(os.path.join(d, "model.zip")) < os.path.getsize(os.path.join(out, "model.zip"))
     a, b = PolicyMonitor(os.path.join(out, "model.zip")), PolicyMonitor(os.path.join(d, "model.zip"))
-    obs = np.random.default_rng(1).normal(0, 0.3, size=(30, 90)).astype(np.float32)
-    a.reset(), b.reset()
-    assert [a.act(o) for o in obs] == [b.act(o) for o in obs]
+    early = PolicyMonitor(os.path.join(out, "checkpoints", "step_000001024", "model.zip"))
+    obs = np.random.default_rng(1).normal(0, 1, size=(30, 180)).astype(np.float32)
+    x = np.stack([a.adapter(o) for o in obs])
+    np.testing.assert_array_equal(x, np.stack([b.adapter(o) for o in obs]))  # the statistics came along
+    _assert_same_and_informative(_probs(b.model, x), _probs(a.model, x), _probs(early.model, x))
 
 
 def test_lane_symmetric_policy_swaps_with_the_lanes():
@@ -304,3 +341,139 @@ def test_valve_features_wrapper_and_adapter_agree():
         o1, *_ = bench.step(0)
         o2, *_ = wide.step(0)
     assert np.any(f[w * 9:] != 0)
+
+
+# ------------------------------------------------------------------ loading executes nothing (docs/security.md)
+SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "policies", "ppo_valve_w10")
+
+
+def test_shipped_policy_is_bit_identical_to_the_pickle_loader():
+    """tests/data/shipped_policy_reference.json was recorded at 86504e5 with SB3's PPO.load and the
+    pickled vecnormalize.pkl: the safe loader (zip read here, vecnormalize.json) gives the same
+    actions and the same float32 action probabilities at every step of 5 dev flights."""
+    pytest.importorskip("stable_baselines3")
+    import hashlib
+
+    from evaluate.benchmark import suite_scenarios
+    from evaluate.policy import PolicyMonitor
+    ref = json.load(open(os.path.join(os.path.dirname(__file__), "data", "shipped_policy_reference.json")))
+    m = PolicyMonitor(os.path.join(SHIPPED, "model.zip"))
+    env, scs = ElevatorOMFEnv(), suite_scenarios("dev")
+    for f in ref["flights"]:
+        sc = scs[f["dev_index"]]
+        assert sc.seed == f["seed"]
+        obs, _ = env.reset(options={"scenario": sc})
+        m.reset(sc.seed)
+        acts, probs = [], []
+        while True:
+            o = m.adapter(obs)
+            probs.append(_probs(m.model, o[None])[0])
+            acts.append(int(m.model.predict(o, deterministic=True)[0]))
+            obs, _r, term, trunc, _ = env.step(acts[-1])
+            if term or trunc:
+                break
+        assert acts == f["actions"]
+        assert [[float(x) for x in p] for p in probs[:40]] == f["probs_first_40"]
+        assert hashlib.sha256(np.asarray(probs, np.float32).tobytes()).hexdigest() == f["probs_float32_sha256"]
+    assert any(sum(f["actions"]) for f in ref["flights"]) and any(not sum(f["actions"]) for f in ref["flights"])
+
+
+def _crafted_copy(tmp_path, marker):
+    """The shipped policy with a zip whose :serialized: entries, and a vecnormalize.pkl, run code
+    (create ``marker``) when unpickled."""
+    import base64
+    import pickle
+    import shutil
+    import zipfile
+
+    class Payload:
+        def __reduce__(self):
+            return (exec, (f"open({str(marker)!r}, 'w').write('ran')",))
+    d = tmp_path / "crafted"
+    shutil.copytree(SHIPPED, d)
+    src = zipfile.ZipFile(os.path.join(SHIPPED, "model.zip"))
+    data = json.loads(src.read("data"))
+    evil = base64.b64encode(pickle.dumps(Payload())).decode()
+    for k, v in data.items():
+        if isinstance(v, dict) and ":serialized:" in v:
+            v[":serialized:"] = evil
+    with zipfile.ZipFile(d / "model.zip", "w") as zf:
+        for name in src.namelist():
+            zf.writestr(name, json.dumps(data) if name == "data" else src.read(name))
+    return d, pickle.dumps(Payload())
+
+
+def test_loading_a_crafted_policy_runs_nothing(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from evaluate.policy import PolicyMonitor
+    marker = tmp_path / "ran"
+    d, evil_pickle = _crafted_copy(tmp_path, marker)
+    mon = PolicyMonitor(str(d / "model.zip"))  # loads and acts
+    assert not marker.exists()
+    ref = PolicyMonitor(os.path.join(SHIPPED, "model.zip"))
+    obs = np.random.default_rng(0).normal(0, 1, size=(16, 99)).astype(np.float32)
+    np.testing.assert_array_equal(_probs(mon.model, obs), _probs(ref.model, obs))
+    try:  # what SB3's own loader does with the same file: the payload runs (so the test above bites)
+        PPO.load(str(d / "model.zip"), device="cpu")
+    except Exception:  # noqa: BLE001 - the payload returns None where SB3 expects objects
+        pass
+    assert marker.exists()
+    marker.unlink()
+    # a pickled vecnormalize.pkl is refused, not unpickled
+    os.remove(d / "vecnormalize.json")
+    (d / "vecnormalize.pkl").write_bytes(evil_pickle)
+    with pytest.raises(ValueError, match=r"statistics are a pickle .*--convert-stats .*--trusted-pickle"):
+        PolicyMonitor(str(d / "model.zip"))
+    from evaluate.policy import convert_legacy_norm_stats
+    with pytest.raises(ValueError, match="can run arbitrary code.*trusted=True"):
+        convert_legacy_norm_stats(str(d / "vecnormalize.pkl"))
+    assert not marker.exists()
+
+
+class _NotATensor:
+    pass
+
+
+def test_policy_files_that_do_not_fit(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import shutil
+    import zipfile
+
+    import torch
+
+    from evaluate.policy import PolicyMonitor
+    d = tmp_path / "p"
+    shutil.copytree(SHIPPED, d)
+    src = zipfile.ZipFile(os.path.join(SHIPPED, "model.zip"))
+
+    def rezip(**entries):
+        with zipfile.ZipFile(d / "model.zip", "w") as zf:
+            for name in src.namelist():
+                zf.writestr(name, entries.get(name, src.read(name)))
+    import io
+    buf = io.BytesIO()
+    torch.save({"w": _NotATensor()}, buf)  # an object, not a tensor: weights_only refuses to build it
+    rezip(**{"policy.pth": buf.getvalue()})
+    with pytest.raises(ValueError, match="policy.pth is not a plain tensor state_dict"):
+        PolicyMonitor(str(d / "model.zip"))
+    rezip()
+    cfg = (d / "config.yml").read_text()
+    (d / "config.yml").write_text(cfg.replace("window_frames: 10", "window_frames: 12"))
+    with pytest.raises(ValueError, match=r"observations of shape \[99\], its config.yml gives \[117\]"):
+        PolicyMonitor(str(d / "model.zip"))
+    assert "      pi:\n      - 64\n" in cfg
+    (d / "config.yml").write_text(cfg.replace("      pi:\n      - 64\n", "      pi:\n      - 32\n"))
+    with pytest.raises(ValueError, match="cannot rebuild the PPO policy from config.yml"):
+        PolicyMonitor(str(d / "model.zip"))
+    (d / "config.yml").write_text(cfg.replace("policy: MlpPolicy", "policy: os.system"))
+    with pytest.raises(ValueError, match="config.yml policy = 'os.system'; allowed for PPO"):
+        PolicyMonitor(str(d / "model.zip"))
+    os.remove(d / "config.yml")
+    with pytest.raises(ValueError, match="no config.yml beside it"):
+        PolicyMonitor(str(d / "model.zip"))
+    (d / "model.zip").write_bytes(b"not a zip")
+    (d / "config.yml").write_text(cfg)
+    with pytest.raises(ValueError, match="is not an SB3 model zip"):
+        PolicyMonitor(str(d / "model.zip"))

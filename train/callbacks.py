@@ -12,6 +12,8 @@ import time
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from evaluate.outputs import dumps_json
+
 
 def _next_multiple(n: int, freq: int) -> int:
     return (n // freq + 1) * freq if freq > 0 else 0
@@ -21,7 +23,7 @@ class BenchmarkEvalCallback(BaseCallback):
     """Every ``eval_freq`` steps, flies the current policy (deterministic, with the current
     normalisation statistics) on the first ``n_scenarios`` scenarios of the ``dev`` suite through the
     benchmark's own ``fly()`` and ``metrics()``: the logged ``eval/score`` is the benchmark score on
-    those flights. The best model so far is saved to ``out/best/`` (model.zip, vecnormalize.pkl,
+    those flights. The best model so far is saved to ``out/best/`` (model.zip, vecnormalize.json,
     config.yml, eval.json) and every evaluation is appended to ``out/eval.jsonl``."""
 
     def __init__(self, eval_freq: int, n_scenarios: int, out_dir: str, cfg: dict, suite: str = "dev", verbose: int = 0):
@@ -81,7 +83,7 @@ class BenchmarkEvalCallback(BaseCallback):
             if not (isinstance(v, float) and math.isnan(v)):
                 self.logger.record(f"eval/{k}", v)
         with open(os.path.join(self.out_dir, "eval.jsonl"), "a") as fh:
-            fh.write(json.dumps(m) + "\n")
+            fh.write(dumps_json(m, indent=None))
         if self.verbose:
             print(f"eval @ {m['timesteps']}: score {m['score']:.3f}, damaging {m['damaging_detected']}/"
                   f"{m['damaging_total']}, false {m['false_passivations']}, wrong {m['wrong_lane']} "
@@ -91,13 +93,13 @@ class BenchmarkEvalCallback(BaseCallback):
             from .trainer import save_model_dir
             d = os.path.join(self.out_dir, "best")
             save_model_dir(self.model, d, self.cfg)
-            with open(os.path.join(d, "eval.json"), "w") as fh:
-                json.dump(m, fh, indent=2)
+            from evaluate.outputs import atomic_write_json
+            atomic_write_json(os.path.join(d, "eval.json"), m)
         return True
 
 
 class CheckpointEveryCallback(BaseCallback):
-    """Every ``save_freq`` steps: ``out/checkpoints/step_<N>/`` with model.zip, vecnormalize.pkl,
+    """Every ``save_freq`` steps: ``out/checkpoints/step_<N>/`` with model.zip, vecnormalize.json,
     config.yml (and replay_buffer.pkl for DQN when ``save_replay_buffer``): resumable with
     ``--resume out/checkpoints/step_<N>/model.zip`` and scorable with ``--policy`` as it is."""
 

@@ -3,13 +3,15 @@
 Output directory (``--out``)::
 
     model.zip          the final model (SB3 zip: policy weights, optimizer state, hyperparameters)
-    vecnormalize.pkl   the VecNormalize statistics the policy's observations are scaled with (if normalize)
+    vecnormalize.json  the VecNormalize statistics the policy's observations are scaled with (if normalize;
+                       JSON, evaluate.policy.save_norm_stats: no pickle to trust)
     config.yml         the resolved config: algo, run keys, hyperparameters, seed (what PolicyMonitor reads)
     versions.json      python / numpy / numba / torch / SB3 / gymnasium / hydro-omf versions, git commit,
                        command, wall time, total steps, steps/s
     eval.jsonl         one line of benchmark metrics per evaluation (dev scenarios)
-    best/              the best-scoring model of the evaluations (model.zip, vecnormalize.pkl, config.yml, eval.json)
-    checkpoints/step_<N>/   periodic model.zip + vecnormalize.pkl + config.yml (resume from these)
+    best/              the best-scoring model of the evaluations (model.zip, vecnormalize.json, config.yml, eval.json)
+    checkpoints/step_<N>/   periodic model.zip + vecnormalize.json + config.yml (resume from these: SB3's
+                       full load, optimizer state and schedules included, i.e. cloudpickle: trusted files only)
     tb/<algo>_<k>/     TensorBoard event files (``tensorboard --logdir out/tb``)
 """
 from __future__ import annotations
@@ -26,7 +28,8 @@ from . import config as C
 
 
 def make_venv(cfg: dict, seed: int | None, vecnormalize_path: str | None = None):
-    """SB3VecEnv (native batch) -> VecMonitor -> VecNormalize (if configured) -> VecFrameStack (if > 1)."""
+    """SB3VecEnv (native batch) -> VecMonitor -> VecNormalize (if configured; with the statistics of
+    ``vecnormalize_path``, a vecnormalize.json, when resuming) -> VecFrameStack (if > 1)."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
     from hydro_env.sb3 import SB3VecEnv
@@ -35,8 +38,11 @@ def make_venv(cfg: dict, seed: int | None, vecnormalize_path: str | None = None)
         from .features import ValveResidualVecEnv
         venv = ValveResidualVecEnv(venv, cfg["features"], cfg["env_kwargs"].get("decision_frames", 10))
     if vecnormalize_path is not None:
-        venv = VecNormalize.load(vecnormalize_path, venv)
-        venv.training = True
+        from evaluate.policy import apply_norm_stats, load_norm_stats
+        stats = load_norm_stats(vecnormalize_path)
+        venv = VecNormalize(venv, training=True, **{k: stats[k] for k in ("norm_obs", "norm_reward", "clip_obs",
+                                                                          "clip_reward", "gamma", "epsilon")})
+        apply_norm_stats(venv, stats)
     elif cfg["normalize"] is not None:
         kw = dict(cfg["normalize"])
         kw.setdefault("gamma", cfg["hyperparameters"].get("gamma", 0.99))
@@ -60,12 +66,13 @@ def observation_adapter(model, cfg: dict, copy_stats: bool = False):
 
 
 def save_model_dir(model, folder: str, cfg: dict, replay_buffer: bool = False) -> str:
-    """model.zip + vecnormalize.pkl (if any) + config.yml (+ replay_buffer.pkl) into ``folder``."""
+    """model.zip + vecnormalize.json (if any) + config.yml (+ replay_buffer.pkl) into ``folder``."""
+    from evaluate.policy import NORM_STATS_FILE, save_norm_stats
     os.makedirs(folder, exist_ok=True)
     model.save(os.path.join(folder, "model.zip"))
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        vn.save(os.path.join(folder, "vecnormalize.pkl"))
+        save_norm_stats(vn, os.path.join(folder, NORM_STATS_FILE))
     C.dump({**cfg, "num_timesteps": int(model.num_timesteps)}, os.path.join(folder, "config.yml"))
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
         model.save_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
@@ -170,8 +177,13 @@ def train(algo: str | None = None, config: str | None = None, total_steps: int |
                 cfg[k] = C._positive_int(k, v, allow_zero=k in ("eval_freq", "checkpoint_freq"))
         done = int(cfg.pop("num_timesteps", 0))
         seed = cfg.get("seed", seed)
-        if os.path.exists(os.path.join(ck, "vecnormalize.pkl")):
-            vn_path = os.path.join(ck, "vecnormalize.pkl")
+        from evaluate.policy import LEGACY_NORM_STATS_FILE, NORM_STATS_FILE
+        if os.path.exists(os.path.join(ck, NORM_STATS_FILE)):
+            vn_path = os.path.join(ck, NORM_STATS_FILE)
+        elif os.path.exists(os.path.join(ck, LEGACY_NORM_STATS_FILE)):
+            raise C.ConfigError(f"--resume: the checkpoint's statistics are a pickle ({LEGACY_NORM_STATS_FILE}); if "
+                                f"you trust it, convert it once: python -m train.export --convert-stats "
+                                f"{os.path.join(ck, LEGACY_NORM_STATS_FILE)} --trusted-pickle")
         # default out dir: the run the checkpoint belongs to (<out>/checkpoints/step_N/model.zip)
         if out is None:
             parent = os.path.dirname(ck)
@@ -243,7 +255,7 @@ def train(algo: str | None = None, config: str | None = None, total_steps: int |
         info["segments"] = old.get("segments", [{k: old.get(k) for k in ("command", "wall_time_s", "total_steps")}])
         info["segments"].append({k: info[k] for k in ("command", "wall_time_s", "total_steps")})
         info["wall_time_total_s"] = round(sum(s["wall_time_s"] or 0 for s in info["segments"]), 1)
-    with open(prev, "w") as fh:
-        json.dump(info, fh, indent=2)
+    from evaluate.outputs import atomic_write_json
+    atomic_write_json(prev, info)
     venv.close()
     return model, out, info
