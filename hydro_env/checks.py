@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+MAX_DURATION_S = 3600.0  # one scenario / one simulate() call: an hour of flight, 1.8 M computer frames
+
 
 def fmt_range(lo, hi, lo_open: bool = False, hi_open: bool = False) -> str:
     return f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
@@ -18,7 +20,9 @@ def number(name: str, x, lo=-math.inf, hi=math.inf, lo_open: bool = False, hi_op
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a finite number in {rng}, got {x!r}")
     x = float(x)
-    if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number in {rng}, got {x!r}")
+    if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
         raise ValueError(f"{name} = {x!r} is outside the allowed range {rng}")
     return x + 0.0  # -0.0 -> 0.0
 

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .checks import number
 from .plant import layout as L
 from .plant.surface import KINEMATICS_TABLE_POINTS, kinematics_table, refit_kinematics
 from .plant.valves import inverse_ramp_width
@@ -212,6 +213,42 @@ def _rho_lbf_s2_in4(temp_f: float) -> float:
     return 0.00009357268 * rho
 
 
+
+_POSITIVE = (
+    "substep_s", "supply_pressure_psi", "fluid_inertia_time_constant_s", "lvdt_corner_hz", "frame_period_s",
+    "rate_limit_deg_s", "pid_integral_limit_ma", "current_limit_ma", "pid_output_gain",
+    "nominal_neutral_length_in", "nominal_hinge_distance_in", "nominal_horn_radius_in", "neutral_length_in",
+    "hinge_distance_in", "horn_radius_in", "servo_amp_corner_hz", "check_valve_area_in2",
+    "inlet_cracking_pressure_psi", "inlet_line_volume_in3", "return_cracking_pressure_psi",
+    "return_line_volume_in3", "armature_radius_in", "air_gap_in", "coil_turns",
+    "magnet_flux_maxwell", "armature_inertia_inlb_s2", "flapper_arm_in", "spool_arm_in",
+    "spool_diameter_in", "spool_end_length_in", "spool_mass", "bulk_modulus_psi",
+    "slot_length_in", "slot_width_in", "orifice_transition_pressure_psi", "piston_area_in2",
+    "chamber1_neutral_volume_in3", "chamber2_neutral_volume_in3", "friction_velocity_band_in_s",
+    "end_stop_stiffness_lbf_per_in", "piston_mass_lbf_s2_per_in", "lug_stiffness_inlbf_per_rad",
+    "surface_stiffness_inlbf_per_rad", "surface_inertia_inlbf_s2_per_rad",
+    "mode_select_switch_time_s", "damping_orifice_area_in2", "flapper_stop_in", "spool_stop_in",
+    "fatigue_sample_period_s", "anticavitation_cracking_pressure_psi", "lvdt_gain", "servo_amp_gain",
+    "stroke_max_in",
+)
+_NONNEGATIVE = (
+    "supply_loss_gain_psi_s_per_in3", "pid_kp_ma_per_in", "pid_ki", "pid_kd", "feedback_spring_lbf_per_in",
+    "flapper_flow_gain_in3_s_per_in", "pilot_flow_pressure_coefficient", "external_leak_area_in2",
+    "internal_leak_area_in2", "friction_lbf", "actuator_stiffness_lbf_per_in", "end_stop_damping_lbf_s_per_in",
+    "piston_damping_lbf_s_per_in", "backlash_rad", "surface_damping_inlbf_s_per_rad", "leak_areas_in2",
+)
+# key -> (low, high, low open, high open); a key not listed: any finite number
+RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    **{k: (0.0, math.inf, True, False) for k in _POSITIVE},
+    **{k: (0.0, math.inf, False, False) for k in _NONNEGATIVE},
+    "check_valve_cd_max": (0.0, 1.0, True, False), "orifice_cd": (0.0, 1.0, True, False),
+    "check_valve_full_open_ratio": (1.0, math.inf, True, False), "fluid_temperature_f": (-70.0, 275.0, False, False),
+    "stroke_min_in": (-math.inf, 0.0, False, True),
+    "command_max_deg": (-90.0, 90.0, False, False), "command_min_deg": (-90.0, 90.0, False, False),  # deg
+    "spool_overlap_in": (-1.0, 1.0, False, False),  # and within a slot length (checked with slot_length_in)
+}
+
+
 class PlantParameters:
     """A validated parameter set and its flat arrays for the kernel.
 
@@ -237,71 +274,45 @@ class PlantParameters:
 
     # ------------------------------------------------------------------ validation
     def _num(self, key, lo=None, hi=None, lo_open=False, hi_open=False):
+        """Every value of ``key`` (both actuators' for a per-actuator one) within the range."""
         val = self.values[key]
-        vals = val if isinstance(val, tuple) else (val,)
-        if isinstance(val, tuple) and key in LANE_KEYS and len(val) != 2:
-            raise ValueError(f"parameter {key!r} must be a pair (actuator 1, actuator 2), got {val!r}")
-        for x in vals:
-            if not isinstance(x, (int, float, np.floating, np.integer)) or not math.isfinite(float(x)):
-                raise ValueError(f"parameter {key!r} must be a finite number, got {x!r}")
-            rng = f"{'(' if lo_open else '['}{lo if lo is not None else '-inf'}, " \
-                  f"{hi if hi is not None else 'inf'}{')' if hi_open else ']'}"
-            if lo is not None and (x < lo or (lo_open and x == lo)):
-                raise ValueError(f"parameter {key!r} = {x} is outside the allowed range {rng}")
-            if hi is not None and (x > hi or (hi_open and x == hi)):
-                raise ValueError(f"parameter {key!r} = {x} is outside the allowed range {rng}")
+        lo = -math.inf if lo is None else lo
+        hi = math.inf if hi is None else hi
+        for i, x in enumerate(val if isinstance(val, tuple) else (val,)):
+            who = f" (actuator {i + 1})" if isinstance(val, tuple) else ""
+            number(f"parameter {key!r}{who}", x, lo, hi, lo_open, hi_open)
+
+    def _check_types(self):
+        """Every parameter's type, finiteness and range (:data:`RANGES`), before anything compares or
+        computes with them: a choice among its allowed strings, a number, a pair of numbers per
+        actuator, five leak areas; ValueError naming the parameter and the allowed range."""
+        v = self.values
+        for key, nominal in thesis_nominal().items():
+            lo, hi, lo_open, hi_open = RANGES.get(key, (-math.inf, math.inf, False, False))
+            val = v[key]
+            if key in CHOICES:
+                if not isinstance(val, str) or val not in CHOICES[key]:
+                    raise ValueError(f"parameter {key!r} = {val!r}; allowed: {CHOICES[key]}")
+                continue
+            if isinstance(nominal, tuple):
+                n = len(nominal)
+                if isinstance(val, (str, bytes, Mapping)) or not isinstance(val, (tuple, list, np.ndarray)) \
+                        or np.ndim(val) != 1 or len(val) != n:
+                    what = ("is per actuator: give a pair (actuator 1, actuator 2)" if key in LANE_KEYS
+                            else f"needs {n} values")
+                    raise ValueError(f"parameter {key!r} {what}, got {val!r}")
+                for i, x in enumerate(val):
+                    number(f"parameter {key!r}" + (f" (actuator {i + 1})" if key in LANE_KEYS else f"[{i}]"), x,
+                           lo, hi, lo_open, hi_open)
+                v[key] = tuple(val.tolist() if isinstance(val, np.ndarray) else val)
+            else:
+                number(f"parameter {key!r}", val, lo, hi, lo_open, hi_open)
 
     def _validate(self):
         v = self.values
-        for key in LANE_KEYS:
-            if not isinstance(v[key], tuple):
-                raise ValueError(f"parameter {key!r} is per actuator: give a pair (actuator 1, actuator 2)")
-        for key, allowed in CHOICES.items():
-            if v[key] not in allowed:
-                raise ValueError(f"parameter {key!r} = {v[key]!r}; allowed: {allowed}")
-        positive = [
-            "substep_s", "supply_pressure_psi", "fluid_inertia_time_constant_s", "lvdt_corner_hz", "frame_period_s",
-            "rate_limit_deg_s", "pid_integral_limit_ma", "current_limit_ma", "pid_output_gain",
-            "nominal_neutral_length_in", "nominal_hinge_distance_in", "nominal_horn_radius_in", "neutral_length_in",
-            "hinge_distance_in", "horn_radius_in", "servo_amp_corner_hz", "check_valve_area_in2",
-            "inlet_cracking_pressure_psi", "inlet_line_volume_in3", "return_cracking_pressure_psi",
-            "return_line_volume_in3", "check_valve_cd_max", "armature_radius_in", "air_gap_in", "coil_turns",
-            "magnet_flux_maxwell", "armature_inertia_inlb_s2", "flapper_arm_in", "spool_arm_in",
-            "spool_diameter_in", "spool_end_length_in", "spool_mass", "bulk_modulus_psi",
-            "slot_length_in", "slot_width_in", "orifice_cd", "orifice_transition_pressure_psi", "piston_area_in2",
-            "chamber1_neutral_volume_in3", "chamber2_neutral_volume_in3", "friction_velocity_band_in_s",
-            "end_stop_stiffness_lbf_per_in", "piston_mass_lbf_s2_per_in", "lug_stiffness_inlbf_per_rad",
-            "surface_stiffness_inlbf_per_rad", "surface_inertia_inlbf_s2_per_rad",
-            "mode_select_switch_time_s", "damping_orifice_area_in2", "flapper_stop_in", "spool_stop_in",
-            "fatigue_sample_period_s",
-        ]
-        for key in positive:
-            self._num(key, lo=0.0, lo_open=True)
-        nonneg = ["supply_loss_gain_psi_s_per_in3", "pid_kp_ma_per_in", "pid_ki", "pid_kd", "feedback_spring_lbf_per_in",
-                  "flapper_flow_gain_in3_s_per_in", "pilot_flow_pressure_coefficient", "external_leak_area_in2",
-                  "internal_leak_area_in2", "friction_lbf", "actuator_stiffness_lbf_per_in", "end_stop_damping_lbf_s_per_in",
-                  "piston_damping_lbf_s_per_in", "backlash_rad", "surface_damping_inlbf_s_per_rad",
-                  "anticavitation_cracking_pressure_psi"]
-        for key in nonneg:
-            self._num(key, lo=0.0)
-        self._num("anticavitation_cracking_pressure_psi", lo=0.0, lo_open=True)
-        self._num("lvdt_gain", lo=0.0, lo_open=True)
-        self._num("servo_amp_gain", lo=0.0, lo_open=True)
-        self._num("check_valve_cd_max", hi=1.0)
-        self._num("orifice_cd", hi=1.0)
-        self._num("check_valve_full_open_ratio", lo=1.0, lo_open=True)
-        self._num("fluid_temperature_f", lo=-70.0, hi=275.0)
-        for key in ("system_return_pressure_psi", "lvdt_null_bias_in", "cavitation_floor_psi",
-                    "initial_inlet_line_pressure_psi", "initial_return_line_pressure_psi",
-                    "initial_chamber_pressure_psi"):
-            self._num(key)
-        self._num("stroke_max_in", lo=0.0, lo_open=True)
-        self._num("stroke_min_in", hi=0.0, hi_open=True)
-        if len(v["leak_areas_in2"]) != 5:
-            raise ValueError("parameter 'leak_areas_in2' needs five areas (Aleak1..Aleak5)")
-        for a in v["leak_areas_in2"]:
-            if not (math.isfinite(a) and a >= 0.0):
-                raise ValueError(f"parameter 'leak_areas_in2' entries must be >= 0, got {a!r}")
+        self._check_types()
+        # Xov: overlap (> 0) or underlap (< 0) of the spool lands, within a slot length
+        self._num("spool_overlap_in", lo=-v["slot_length_in"], hi=v["slot_length_in"])
         if not v["command_min_deg"] < v["command_max_deg"]:
             raise ValueError(f"parameters 'command_min_deg' ({v['command_min_deg']}) must be below "
                              f"'command_max_deg' ({v['command_max_deg']})")

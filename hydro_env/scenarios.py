@@ -31,6 +31,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .checks import MAX_DURATION_S
 from .checks import fmt_range as _fmt_range
 from .checks import integer as _integer
 from .checks import number as _number
@@ -398,7 +399,7 @@ class Scenario:
 
     def __post_init__(self):
         _set(self, "seed", _integer("seed", self.seed, 0, 2 ** 63 - 1))
-        dur = _number("duration_s", self.duration_s, 0.0, lo_open=True)
+        dur = _number("duration_s", self.duration_s, 0.0, MAX_DURATION_S, lo_open=True)
         _set(self, "duration_s", dur)
         if isinstance(self.command, (str, bytes, Mapping)) or not isinstance(self.command, Sequence):
             raise ValueError(f"command must be a sequence of segments (kinds {list(SEGMENT_KINDS)}), "
@@ -662,7 +663,7 @@ class ScenarioGenerator:
 
     def __post_init__(self):
         n = "ScenarioGenerator."
-        _set(self, "duration_s", _number(n + "duration_s", self.duration_s, 0.0, 86400.0, lo_open=True))
+        _set(self, "duration_s", _number(n + "duration_s", self.duration_s, 0.0, MAX_DURATION_S, lo_open=True))
         _set(self, "healthy_fraction", _number(n + "healthy_fraction", self.healthy_fraction, 0.0, 1.0))
         _set(self, "omf_kind_weights", _weights(n + "omf_kind_weights", self.omf_kind_weights, OMF_KINDS))
         lanes = self.lanes

@@ -7,18 +7,19 @@
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from . import fatigue as F
+from .checks import MAX_DURATION_S, integer, number
 from .params import PlantParameters
 from .plant import failures as FL
 from .plant import kernel as K
 from .plant import layout as L
 
+MAX_RECORDED_VALUES = 250_000_000  # samples x signals a simulate() call may record (2 GB of float64)
 SIGNALS = {
     "time_s": K.SIG_TIME,
     "surface_deg": K.SIG_SURFACE_DEG,
@@ -65,20 +66,15 @@ class OMF:
 
     def __post_init__(self):
         kinds = sorted(k for k in FL.FAILURE_TYPES if k != "none")
-        if self.kind not in kinds:
+        if not isinstance(self.kind, str) or self.kind not in kinds:
             raise ValueError(f"OMF kind {self.kind!r} unknown; allowed: {kinds}")
-        if self.lane not in (1, 2):
-            raise ValueError(f"OMF lane must be 1 or 2, got {self.lane!r}")
-        if self.waveform not in FL.WAVEFORMS:
+        integer("OMF lane", self.lane, 1, 2)
+        if not isinstance(self.waveform, str) or self.waveform not in FL.WAVEFORMS:
             raise ValueError(f"OMF waveform {self.waveform!r} unknown; allowed: {sorted(FL.WAVEFORMS)}")
-        for name, lo in (("onset_s", 0.0), ("frequency_hz", None), ("amplitude", 0.0), ("phase_rad", None)):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"OMF {name} must be a finite number, got {v!r}")
-            if lo is not None and v < lo:
-                raise ValueError(f"OMF {name} = {v} must be >= {lo}")
-        if not self.frequency_hz > 0:
-            raise ValueError(f"OMF frequency_hz must be > 0, got {self.frequency_hz!r}")
+        number("OMF onset_s", self.onset_s, 0.0)
+        number("OMF frequency_hz", self.frequency_hz, 0.0, lo_open=True)
+        number("OMF amplitude", self.amplitude, 0.0)
+        number("OMF phase_rad", self.phase_rad)
 
     def write(self, d: np.ndarray) -> None:
         j = L.D_LANE0 + (self.lane - 1) * L.N_LANE_DISC
@@ -177,10 +173,14 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
     p = PlantParameters() if params is None else params
     if not (isinstance(decimation, (int, np.integer)) and decimation >= 1):
         raise ValueError(f"decimation must be an integer >= 1, got {decimation!r}")
-    if not (np.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s must be a positive finite number, got {duration_s!r}")
+    number("duration_s", duration_s, 0.0, MAX_DURATION_S, lo_open=True)
     ts = p.glob[L.GP_FRAME_PERIOD]
     n_frames = int(round(duration_s / ts))
+    n_rows = (n_frames * int(p.glob[L.GP_SUBSTEPS]) + decimation - 1) // decimation
+    if n_rows * K.N_SIG > MAX_RECORDED_VALUES:
+        raise ValueError(f"simulate(duration_s={duration_s}, decimation={decimation}) would record {n_rows:,} samples "
+                         f"x {K.N_SIG} signals ({n_rows * K.N_SIG * 8 / 1e9:.1f} GB); at most {MAX_RECORDED_VALUES:,} "
+                         f"values: raise decimation (one sample every decimation sub-steps) or shorten duration_s")
     cmd = _per_frame(command_deg, n_frames, ts, "command_deg")
     hm = _per_frame(hinge_moment_inlbf, n_frames, ts, "hinge_moment_inlbf")
     if state is None:
@@ -203,15 +203,11 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
             raise ValueError(f"failures must be OMF objects, got {f!r}")
         f.write(d)
     for lane, t_pass in (passivations or {}).items():
-        if lane not in (1, 2):
-            raise ValueError(f"passivations: lane must be 1 or 2, got {lane!r}")
-        if not (math.isfinite(t_pass) and t_pass >= 0):
-            raise ValueError(f"passivations: time for lane {lane} must be finite and >= 0, got {t_pass!r}")
+        integer("passivations: lane", lane, 1, 2)
+        number(f"passivations: time for lane {lane} (s)", t_pass, 0.0)
         j = L.D_LANE0 + (lane - 1) * L.N_LANE_DISC + L.DL_PASSIVATED_AT
         if d[j] < 0:  # latched: an earlier passivation stands
             d[j] = float(t_pass)
-    nsub = int(p.glob[L.GP_SUBSTEPS])
-    n_rows = (n_frames * nsub + decimation - 1) // decimation
     out = np.zeros((n_rows, K.N_SIG))
     dx, aux, work = K.new_work()
     if fatigue:

@@ -38,11 +38,27 @@ def test_chamber_and_line_mass_balance(seed):
         o = lane * L.N_LANE_STATE
         v1, v2 = _volumes(p, x, lane)
         a = p.lane[lane, L.LP_PISTON_AREA]
+        # what the compressible volumes store; the piston's dV1/dt + dV2/dt = a vp - a vp = 0 (through rod,
+        # equal areas), each chamber's own term is checked below
         stored = (p.glob[L.GP_INLET_VOLUME] * dx[o + L.S_INLET_P] + p.glob[L.GP_RETURN_VOLUME] * dx[o + L.S_RETURN_P]
-                  + v1 * dx[o + L.S_P1] + v2 * dx[o + L.S_P2]) / beta + a * x[o + L.S_VP] - a * x[o + L.S_VP]
-        # dV1/dt + dV2/dt = 0 for a through-rod piston of equal areas
+                  + v1 * dx[o + L.S_P1] + v2 * dx[o + L.S_P2]) / beta
         net = aux[L.A_SUPPLY_FLOW + lane] - aux[L.A_RETURN_FLOW + lane] - aux[L.A_EXT_LEAK_FLOW + lane]
         assert stored == pytest.approx(net, rel=1e-9, abs=1e-9)
+    # each chamber's displacement term: only dV/dt depends on the piston speed, so a speed change dv
+    # moves dP1/dt by -beta a dv / V1 (chamber 1 grows with xp) and dP2/dt by +beta a dv / V2
+    dv = 0.5
+    for lane in range(2):
+        o = lane * L.N_LANE_STATE
+        x2 = x.copy()
+        x2[o + L.S_VP] += dv
+        dx2, aux2, _ = K.new_work()
+        K.derivatives(x2, d, p.lane, p.glob, 0.0, 0.0, dx2, aux2)
+        v1, v2 = _volumes(p, x, lane)
+        a = p.lane[lane, L.LP_PISTON_AREA]
+        assert dx2[o + L.S_P1] - dx[o + L.S_P1] == pytest.approx(-beta * a * dv / v1, rel=1e-6)
+        assert dx2[o + L.S_P2] - dx[o + L.S_P2] == pytest.approx(beta * a * dv / v2, rel=1e-6)
+        other = (1 - lane) * L.N_LANE_STATE
+        assert dx2[other + L.S_P1] == dx[other + L.S_P1]  # the other actuator's chambers do not see it
 
 
 def test_determinism():
@@ -99,10 +115,48 @@ def test_signals_are_named_and_consistent():
     ({"no_such_parameter": 1.0}, "no_such_parameter"),
     ({"hinge_distance_in": (13.0, 30.0)}, "kinematics of actuator 2"),
     ({"friction_lbf": (150.0, float("nan"))}, "friction_lbf"),
+    # one pass over every parameter, types included: the named ValueError, never a TypeError or a late divergence
+    ({"spool_overlap_in": float("nan")}, r"parameter 'spool_overlap_in' must be a finite number in \[-1.0, 1.0\], got nan"),
+    ({"spool_overlap_in": 0.3}, r"parameter 'spool_overlap_in' = 0.3 is outside the allowed range \[-0.25, 0.25\]"),
+    ({"command_max_deg": float("inf")}, r"parameter 'command_max_deg' must be a finite number in \[-90.0, 90.0\]"),
+    ({"command_min_deg": -float("inf")}, r"parameter 'command_min_deg' must be a finite number in \[-90.0, 90.0\]"),
+    ({"command_max_deg": "15"}, r"parameter 'command_max_deg' must be a finite number in \[-90.0, 90.0\], got '15'"),
+    ({"substep_s": (1e-5, 1e-5)}, r"parameter 'substep_s' must be a finite number in \(0.0, inf\], got \(1e-05"),
+    ({"substep_s": True}, r"parameter 'substep_s' must be a finite number"),
+    ({"leak_areas_in2": (1e-6,) * 4 + ("x",)}, r"parameter 'leak_areas_in2'\[4\] must be a finite number in \[0.0, inf\]"),
+    ({"leak_areas_in2": (1e-6,) * 4}, r"parameter 'leak_areas_in2' needs 5 values"),
+    ({"friction_lbf": 150.0}, r"parameter 'friction_lbf' is per actuator: give a pair \(actuator 1, actuator 2\)"),
+    ({"friction_lbf": (150.0, "a")}, r"parameter 'friction_lbf' \(actuator 2\) must be a finite number in \[0.0, inf\]"),
+    ({"integrator": 3}, r"parameter 'integrator' = 3; allowed: \('symplectic_euler'"),
 ])
 def test_parameter_validation_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PlantParameters(**kwargs)
+
+
+def test_parameter_lists_are_pairs():
+    p = PlantParameters(friction_lbf=[140.0, 150.0], leak_areas_in2=np.full(5, 1e-6))
+    assert p.values["friction_lbf"] == (140.0, 150.0) and p.values["leak_areas_in2"] == (1e-6,) * 5
+
+
+def test_omf_and_durations_are_checked_before_any_allocation():
+    from hydro_env import OMF
+    from hydro_env.scenarios import Scenario, ScenarioGenerator
+    with pytest.raises(ValueError, match=r"OMF lane must be an integer in \[1, 2\], got 1.0"):
+        OMF("electrical_solid", lane=1.0)
+    with pytest.raises(ValueError, match=r"OMF frequency_hz must be a finite number in \(0.0, inf\], got '3'"):
+        OMF("electrical_solid", frequency_hz="3")
+    p = PlantParameters()
+    with pytest.raises(ValueError, match=r"duration_s = 1000000000.0 is outside the allowed range \(0.0, 3600.0\]"):
+        simulate(p, 0.0, 0.0, 1e9)
+    with pytest.raises(ValueError, match=r"would record 150,000,000 samples x 37 signals .*raise decimation"):
+        simulate(p, 0.0, 0.0, 3000.0, decimation=2)
+    with pytest.raises(ValueError, match=r"passivations: lane must be an integer in \[1, 2\], got 1.0"):
+        simulate(p, 0.0, 0.0, 0.01, passivations={1.0: 0.0})
+    with pytest.raises(ValueError, match=r"duration_s = 1000000000000000.0 is outside the allowed range"):
+        Scenario(duration_s=1e15)
+    with pytest.raises(ValueError, match=r"ScenarioGenerator.duration_s = 5000.0 is outside the allowed range"):
+        ScenarioGenerator(duration_s=5000.0)
 
 
 def test_bad_simulation_inputs():

@@ -2,6 +2,7 @@
 import dataclasses
 import math
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -298,6 +299,16 @@ def _seg(**kw):
     return _sc(command=[{**SEG, **kw}])
 
 
+_NUM = r"-?(\d[\d.e+-]*|inf)"
+# what an error must say besides the field's name: an interval of numbers ([lo, hi], (0, duration_s = 2.0]),
+# the allowed choices or fields, or the one rule that was broken
+ALLOWED = re.compile("|".join([
+    rf"[\[(]{_NUM}, ({_NUM}|duration_s( = {_NUM})?)[\])]",
+    r"allowed( fields)?: \[\'", r"needs field \'", r"missing (field )?\'", r"subset of \(1, 2\)",
+    r"must be > 0 for a", r"each starting at or after \d", r"allowed types \[", r"weights must not all be zero",
+    r"a list of segments \(kinds \[\'", r"must be a pair \((actuator 1|low, high)",
+]))
+
 BAD_SCENARIOS = [
     (lambda: Scenario.from_dict({"seed": 1, "colour": "red"}), "colour"),
     (lambda: _sc(seed=-1), "seed"),
@@ -369,7 +380,7 @@ def test_bad_scenario_inputs_raise_value_error_naming_the_field(make, field):
         make()
     msg = str(e.value)
     assert field in msg
-    assert "allowed" in msg or "[" in msg or "(" in msg or "needs" in msg or "missing" in msg
+    assert ALLOWED.search(msg), f"{msg!r} does not say what is allowed"
 
 
 def test_the_valid_baseline_of_the_bad_inputs_is_valid():
@@ -404,8 +415,9 @@ BAD_SETTINGS = [
 def test_bad_generator_settings_raise_value_error_naming_the_setting(name, value):
     with pytest.raises(ValueError) as e:
         ScenarioGenerator(**{name: value})
-    assert name in str(e.value)
-    assert "allowed" in str(e.value) or "[" in str(e.value) or "(" in str(e.value)
+    msg = str(e.value)
+    assert f"ScenarioGenerator.{name}" in msg
+    assert ALLOWED.search(msg), f"{msg!r} does not say what is allowed"
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, "7", True])
