@@ -31,7 +31,8 @@ def build_parser():
     dm.add_argument("--force", action="store_true", help=FORCE_HELP)
     bm = sub.add_parser("benchmark", help="score monitors / policies on a fixed scenario suite")
     bm.add_argument("--suite", default="dev", help="smoke | dev | test | sweep")
-    bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated")
+    bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated (module:Class "
+                    "imports that module: trusted code only)")
     bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors; "
                     "trusted files only (docs/security.md)")
     bm.add_argument("--json", metavar="FILE")
@@ -46,17 +47,21 @@ def build_parser():
                     help="Ray cluster: auto | ray://HOST:10001 (default: a local Ray instance)")
     cp = sub.add_parser("campaign",
                         help="run or resume a declared grid / Monte-Carlo campaign (YAML): shards + summary")
-    cp.add_argument("spec", help="campaign spec, YAML or JSON (campaigns/*.yml, docs/scaleout.md)")
+    cp.add_argument("spec", help="campaign spec, YAML or JSON (campaigns/*.yml, docs/scaleout.md); its module:Class "
+                    "monitors and policy: files are loaded (trusted files only, docs/security.md)")
     cp.add_argument("--out", metavar="DIR", default=None, help="output folder (default results/NAME)")
     cp.add_argument("--backend", default=None, help="local | ray (default: the spec's execution.backend, else local)")
-    cp.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
+    cp.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001 (a cluster runs what its "
+                    "clients send: keep it on a trusted network)")
     cp.add_argument("--jobs", type=int, default=None,
                     help="local worker processes / local Ray CPUs (default all cores)")
     cp.add_argument("--max-shards", type=int, default=None, help="compute at most N missing shards, then stop")
-    cp.add_argument("--rebuild", action="store_true", help="discard the shards of a different spec in --out")
+    cp.add_argument("--rebuild", action="store_true", help="discard the shards and summary of a different spec in "
+                    "--out (only the campaign's own files)")
     cp.add_argument("--ship-code", action="store_true",
                     help="ray: upload this checkout's packages to the workers (runtime_env py_modules)")
-    cp.add_argument("--dry-run", action="store_true", help="validate the spec and print its size only")
+    cp.add_argument("--dry-run", action="store_true", help="validate the spec and print its size only (imports no "
+                    "module:Class, loads no policy file)")
     tu = sub.add_parser("tune", help="Ray Tune: monitor thresholds or policy hyperparameters, S-N score on dev")
     tsub = tu.add_subparsers(dest="what")
     tm = tsub.add_parser("monitor", help="tune a monitor's thresholds (spaces from monitors/tune.py)")

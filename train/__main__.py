@@ -23,7 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--n-envs", type=int, metavar="N", help="plants in the batched env (overrides n_envs)")
     ap.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the model and the env (default 0)")
     ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<algo>_seed<S>)")
-    ap.add_argument("--resume", metavar="CHECKPOINT", help="a checkpoint's model.zip: continue that run")
+    ap.add_argument("--resume", metavar="CHECKPOINT", help="a checkpoint's model.zip: continue that run (SB3's full "
+                    "load, cloudpickled schedules and replay buffer included: trusted files only)")
     ap.add_argument("--eval-freq", type=int, metavar="N", help="steps between dev evaluations (0: none)")
     ap.add_argument("--eval-scenarios", type=int, metavar="N", help="dev scenarios per evaluation")
     ap.add_argument("--checkpoint-freq", type=int, metavar="N", help="steps between checkpoints (0: none)")
