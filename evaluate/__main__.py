@@ -33,8 +33,8 @@ def build_parser():
     bm.add_argument("--suite", default="dev", help="smoke | dev | test | sweep")
     bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated (module:Class "
                     "imports that module: trusted code only)")
-    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip) to score beside the monitors; "
-                    "trusted files only (docs/security.md)")
+    bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip, with config.yml and vecnormalize.json "
+                    "beside it) to score beside the monitors; read as data, nothing in it is executed (docs/security.md)")
     bm.add_argument("--json", metavar="FILE")
     bm.add_argument("--csv", metavar="FILE")
     bm.add_argument("--plots", metavar="DIR")
