@@ -152,7 +152,16 @@ def main(argv=None):
         return 2
 
 
+def _check_outputs(args) -> None:
+    """The command's output files checked before its (heavy) modules are even imported."""
+    from .outputs import check_output_path
+    for opt in ("json", "csv"):
+        if getattr(args, opt, None):
+            check_output_path(getattr(args, opt), getattr(args, "force", False), f"--{opt}")
+
+
 def _run(args):
+    _check_outputs(args)
     if args.command == "validate":
         from .validate import main as vmain
         return vmain(args.json, args.plots, args.jobs, args.force)

@@ -17,8 +17,6 @@ import os
 import tempfile
 from typing import Any, Iterable, Mapping, Sequence
 
-import numpy as np
-
 
 def check_output_path(path, force: bool = False, what: str = "output file") -> str:
     """``path`` if a result can be written there, else ValueError saying why (before any compute)."""
@@ -55,6 +53,7 @@ def check_output_dir(path, what: str = "output folder") -> str:
 
 def strict(x: Any) -> Any:
     """A JSON-plain copy: NaN / +-inf to None, numpy scalars and arrays to Python, tuples to lists."""
+    import numpy as np  # here: checking a path must not wait for numpy
     if isinstance(x, Mapping):
         return {str(k): strict(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):

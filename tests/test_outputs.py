@@ -53,12 +53,19 @@ def test_strict_json_and_atomic_write(tmp_path):
     ["calibrate", "--json", "/nonexistent/c.json"],
 ])
 def test_bad_output_path_fails_before_computing(argv):
-    t0 = time.perf_counter()
+    """Checked before the command's modules are imported: ~0.1 CPU-s (a benchmark takes minutes,
+    importing numba alone ~0.5 s). CPU time, not wall time: the test holds on a loaded machine."""
+    import resource
+
+    def cpu():
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return ru.ru_utime + ru.ru_stime
+    c0 = cpu()
     r = subprocess.run([sys.executable, "-m", "evaluate", *argv], cwd=ROOT, capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": ROOT}, timeout=60)
-    dt = time.perf_counter() - t0
     assert r.returncode == 2 and "the folder '/nonexistent' does not exist" in r.stderr, r.stderr
-    assert "Traceback" not in r.stderr and dt < 10.0  # the import alone; a benchmark would take a minute
+    assert "Traceback" not in r.stderr
+    assert cpu() - c0 < 0.4
 
 
 def test_benchmark_refuses_to_overwrite_and_writes_strict_json(tmp_path, capsys):
