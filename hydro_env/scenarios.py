@@ -31,6 +31,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .checks import MAX_DURATION_S
+from .checks import fmt_range as _fmt_range
+from .checks import integer as _integer
+from .checks import number as _number
 from .params import PlantParameters, calibrated, thesis_nominal
 from .plant import failures as FL
 from .simulate import OMF
@@ -113,27 +117,6 @@ def _r(x: float) -> float:
 def _t(x: float) -> float:
     """Times to the microsecond."""
     return round(float(x), 6) + 0.0
-
-
-def _fmt_range(lo, hi, lo_open=False, hi_open=False) -> str:
-    return f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
-
-
-def _number(name: str, x, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False) -> float:
-    """A finite float in the range, else ValueError naming ``name`` and the allowed range."""
-    rng = _fmt_range(lo, hi, lo_open, hi_open)
-    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite number in {rng}, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
-        raise ValueError(f"{name} = {x!r} is outside the allowed range {rng}")
-    return x + 0.0  # -0.0 -> 0.0
-
-
-def _integer(name: str, x, lo: int, hi: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not lo <= int(x) <= hi:
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {x!r}")
-    return int(x)
 
 
 def _choice_of(name: str, x, allowed: Sequence[str]) -> str:
@@ -416,7 +399,7 @@ class Scenario:
 
     def __post_init__(self):
         _set(self, "seed", _integer("seed", self.seed, 0, 2 ** 63 - 1))
-        dur = _number("duration_s", self.duration_s, 0.0, lo_open=True)
+        dur = _number("duration_s", self.duration_s, 0.0, MAX_DURATION_S, lo_open=True)
         _set(self, "duration_s", dur)
         if isinstance(self.command, (str, bytes, Mapping)) or not isinstance(self.command, Sequence):
             raise ValueError(f"command must be a sequence of segments (kinds {list(SEGMENT_KINDS)}), "
@@ -680,7 +663,7 @@ class ScenarioGenerator:
 
     def __post_init__(self):
         n = "ScenarioGenerator."
-        _set(self, "duration_s", _number(n + "duration_s", self.duration_s, 0.0, 86400.0, lo_open=True))
+        _set(self, "duration_s", _number(n + "duration_s", self.duration_s, 0.0, MAX_DURATION_S, lo_open=True))
         _set(self, "healthy_fraction", _number(n + "healthy_fraction", self.healthy_fraction, 0.0, 1.0))
         _set(self, "omf_kind_weights", _weights(n + "omf_kind_weights", self.omf_kind_weights, OMF_KINDS))
         lanes = self.lanes

@@ -50,7 +50,29 @@ def test_suites_are_fixed():
     test = B.suite_scenarios("test", 20)
     assert not {s.seed for s in dev} & {s.seed for s in test}  # held-out seeds
     sweep = B.suite_scenarios("sweep")
-    assert len(sweep) == 7 * (1 + 3 + 3 + 3) + 1
+    assert len(sweep) == 7 * (1 + 3 + 3 + 3) + 1 + 7 * 4
+    assert B.suite_hash(sweep[:71]) == "7202e8fa3ed3725f"  # the grid before the small liquid rows was appended
+    assert B.suite_hash(sweep) == "443916e424175e8b"
+    assert sorted({s.omf["amplitude"] for s in sweep[71:]}) == [0.1, 0.2, 0.3, 0.5]
+
+
+def test_large_and_stress_suites_are_fixed_and_held_out():
+    from evaluate.stress import STRESS_FAMILIES, family_of
+    large = B.suite_scenarios("large")
+    stress = B.suite_scenarios("stress")
+    stress_dev = B.suite_scenarios("stress_dev")
+    assert (len(large), len(stress), len(stress_dev)) == (1000, 1700, 850)
+    assert (B.suite_hash(large), B.suite_hash(stress), B.suite_hash(stress_dev)) == (
+        "258c4e4e04fdc19f", "aa8a0186c2151e4c", "c4f57e7b415e17fa")
+    assert sum(s.omf is None for s in stress) >= 1000  # the false-passivation target needs >= 1,000 healthy
+    seeds = [{s.seed for s in x} for x in (B.suite_scenarios("dev"), B.suite_scenarios("test"), large)]
+    assert not (seeds[0] & seeds[1]) and not (seeds[0] & seeds[2]) and not (seeds[1] & seeds[2])
+    assert not {s.fingerprint() for s in stress} & {s.fingerprint() for s in stress_dev}
+    fam = family_of(stress)
+    kinds = {f: {s.omf["kind"] for s, g in zip(stress, fam) if g == f and s.omf} for f in STRESS_FAMILIES}
+    assert kinds["small_liquid"] == {"electrical_liquid"} and kinds["spring_manoeuvre"] == {"spring_rupture"}
+    assert all(s.omf["frequency_hz"] >= 30.0 for s, g in zip(stress, fam) if g == "hf_solid")
+    assert all(0.25 <= s.omf["amplitude"] <= 2.0 for s, g in zip(stress, fam) if g == "small_liquid")
     with pytest.raises(ValueError, match="unknown suite"):
         B.suite_scenarios("train")
 
