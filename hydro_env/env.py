@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -10,9 +11,18 @@ from gymnasium import spaces
 
 from .env_core import FEATURES, N_FEATURES, PlantBatch, RewardConfig
 from .params import parameter_set
-from .scenarios import Scenario, ScenarioGenerator, as_scenario
+from .scenarios import FRAME_PERIOD_S, Scenario, ScenarioGenerator, as_scenario
 
 OBS_LIMIT = 10.0
+RESET_OPTIONS = ("scenario", "damaging")
+
+
+def flight_steps(duration_s: float, decision_frames: int = 10, frame_period_s: float = FRAME_PERIOD_S) -> int:
+    """Steps of a flight of ``duration_s``: the env truncates at the first step that reaches its
+    last frame (the first observation follows frame 1). The registration's ``max_episode_steps``
+    is this for the default generator (10 s / 20 ms = 500 steps)."""
+    n_frames = int(round(duration_s / frame_period_s))
+    return max(1, math.ceil((n_frames - 1) / decision_frames))
 
 
 def _check_int(name, value, lo, hi):
@@ -72,7 +82,53 @@ class ElevatorOMFEnv(gym.Env):
     ## Episode End
 
     Terminated when the fatigue budget is spent (structure) or both actuators are passivated
-    (surface lost); truncated at the end of the scenario's flight (the env truncates itself).
+    (surface lost); truncated at the end of the scenario's flight (the env truncates itself, at
+    the same step as the registration's ``TimeLimit``: ``max_episode_steps`` = 500 = 10 s / 20 ms
+    for the default generator; ``flight_steps()``). A plant whose state diverges (non-finite or
+    outside its physical range; no default scenario does) ends its flight there: truncated, reward
+    0, the observation of the step before, ``info["diverged"]`` set and ``info["diverged_state"]``
+    naming the state (``hydro_env.STATE_NAMES``). In a batch only that flight ends.
+
+    ## Info
+
+    The same keys at every step (and at reset) of every flight, each a bool, int or float (in a
+    vector env an array of them): numpy stacks them, Minari stores them. A healthy flight has the
+    "no OMF" values (lane 0, kind 0, onset +inf, frequency and amplitude 0); times of what has not
+    happened are +inf (no NaN: infos compare equal). ``hydro_env.INFO_KEYS`` lists keys and types.
+
+    | key | type | meaning |
+    |---|---|---|
+    | ``time_s`` | float | flight time at the end of the step (s) |
+    | ``budget`` | float | the exposure budget B (Miner damage) |
+    | ``budget_used`` | float | Miner damage of the worst rupture point so far / B (1 = spent) |
+    | ``damage_rate_per_s`` | float | Miner damage of the worst point spent in this step, per second |
+    | ``damage_rod_1`` .. ``damage_lug_2`` | float | Miner damage of rod and lug of actuator 1, 2 |
+    | ``reward_damage`` .. ``reward_surface_lost`` | float | the step's reward terms (sum = reward) |
+    | ``passivated_1``, ``passivated_2`` | bool | actuator 1, 2 passivated (latched) |
+    | ``detection_time_s`` | float | time the failed actuator was passivated after the onset; +inf before |
+    | ``correct_isolation`` | bool | the failed actuator passivated and the healthy one not (False if healthy) |
+    | ``omf_present`` | bool | the flight has an OMF |
+    | ``omf_active`` | bool | label: the OMF is active at this step (``time_s >= omf_onset_s``) |
+    | ``omf_lane`` | int | label: the failed actuator, 1 or 2; 0 = none |
+    | ``omf_kind`` | int | label: ``hydro_env.OMF_KIND_NAMES[code]``; 0 = ``"none"`` |
+    | ``omf_onset_s`` | float | label: the OMF's onset (s); +inf if healthy |
+    | ``omf_frequency_hz`` | float | label: the OMF's frequency; 0 if healthy |
+    | ``omf_amplitude`` | float | label: the OMF's amplitude (mA electrical, in LVDT); 0 if healthy |
+    | ``damaging`` | int | label: the flight spends the budget if nobody passivates: 1 yes, 0 no, -1 not known (yet) |
+    | ``diverged`` | bool | the plant diverged in this step (the flight ends, truncated) |
+    | ``diverged_state`` | int | index into ``hydro_env.STATE_NAMES`` of the state that diverged; -1 none |
+    | ``scenario_seed`` | int | the scenario's seed |
+
+    ``damaging`` is 0 for a healthy flight. For an OMF flight it becomes known when a flight nobody
+    passivated spends its budget (1) or reaches its end (0), or from the start when the caller
+    passes it: ``reset(options={"scenario": sc, "damaging": True})`` (the dataset recorder flies the
+    "keep" reference first, evaluate/datasets.py).
+
+    ## Reset Options
+
+    ``scenario`` (a Scenario, its dict or JSON) flies that scenario instead of a seeded draw;
+    ``damaging`` (bool or -1/0/1) the label above. Other keys are ignored, as Gymnasium's own envs
+    do (with a one-time warning, except Minari's ``minari_*`` keys).
 
     ## Arguments
 
@@ -82,13 +138,15 @@ class ElevatorOMFEnv(gym.Env):
     | ``window_frames`` | 10 | frames in the observation |
     | ``exposure_s`` | 10.0 | exposure window the flight budget is pro-rated to |
     | ``parameter_set_name`` | ``"calibrated_nominal"`` | base plant parameters (hydro_env.params.parameter_set) |
-    | ``scenario_generator`` | ``ScenarioGenerator()`` | the scenario distribution |
-    | ``reward`` | ``RewardConfig()`` | reward weights (or a dict of them) |
+    | ``scenario_generator`` | ``ScenarioGenerator()`` | the scenario distribution (or a mapping of its fields) |
+    | ``reward`` | ``RewardConfig()`` | reward weights (or a mapping of them) |
+
+    Mappings make ``env.spec`` -> ``to_json()`` -> ``gym.make`` give the same env.
     | ``render_mode`` | None | ``"rgb_array"`` |
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release; flat info with labels, ``max_episode_steps`` registered.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -103,12 +161,17 @@ class ElevatorOMFEnv(gym.Env):
             raise ValueError(f"exposure_s must be a finite number > 0, got {exposure_s!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(reward, dict):
+        if isinstance(reward, Mapping):
             reward = RewardConfig(**reward)
+        if not isinstance(reward, (RewardConfig, type(None))):
+            raise ValueError(f"reward must be a RewardConfig or a mapping of its fields, got {type(reward).__name__}")
         self.reward_config = reward or RewardConfig()
+        if isinstance(scenario_generator, Mapping):  # e.g. from a JSON spec (dataclasses.asdict of the generator)
+            scenario_generator = ScenarioGenerator(**scenario_generator)
         self.generator = scenario_generator or ScenarioGenerator()
         if not isinstance(self.generator, ScenarioGenerator):
-            raise ValueError("scenario_generator must be a hydro_env.scenarios.ScenarioGenerator")
+            raise ValueError("scenario_generator must be a hydro_env.scenarios.ScenarioGenerator or a mapping of "
+                             f"its fields, got {type(self.generator).__name__}")
         self.render_mode = render_mode
         self.decision_frames = decision_frames
         self.window_frames = window_frames
@@ -118,12 +181,14 @@ class ElevatorOMFEnv(gym.Env):
         self.action_space = spaces.Discrete(3)
         self.feature_names = FEATURES
         self._last_info: dict[str, Any] = {}
+        self._warned_options: set = set()
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        scenario = self._scenario(options)
-        self.batch.reset_plant(0, scenario)
+        scenario, damaging = self._scenario(options)
+        self.batch.reset_plant(0, scenario, damaging)
+        self._check_time_limit(scenario)
         self._last_info = self.batch.info(0)
         return self._obs(0), dict(self._last_info)
 
@@ -152,28 +217,53 @@ class ElevatorOMFEnv(gym.Env):
         return render_frame(self.batch, 0, self._last_info)
 
     # ------------------------------------------------------------------ helpers
-    def _scenario(self, options) -> Scenario:
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"scenario"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['scenario']")
-        if "scenario" in options and options["scenario"] is not None:
-            return as_scenario(options["scenario"])
-        return self.generator.sample(int(self.np_random.integers(0, 2 ** 31 - 1)))
+    def _scenario(self, options) -> tuple[Scenario, Any]:
+        """The flight to fly and its "damaging" label (None: the env works it out) from the reset options."""
+        options = self._known_options(options)
+        sc = options.get("scenario")
+        scenario = as_scenario(sc) if sc is not None else self.generator.sample(int(self.np_random.integers(0, 2 ** 31 - 1)))
+        return scenario, options.get("damaging")
+
+    def _known_options(self, options) -> dict:
+        """``options`` restricted to RESET_OPTIONS; other keys are ignored (Gymnasium's envs ignore
+        what they do not use), with a one-time warning for keys that are not Minari's."""
+        if options is None:
+            return {}
+        if not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = sorted(str(k) for k in options if k not in RESET_OPTIONS and not str(k).startswith("minari_"))
+        new = [k for k in unknown if k not in self._warned_options]
+        if new:
+            self._warned_options.update(new)
+            gym.logger.warn(f"reset option(s) {new} ignored; this env uses {list(RESET_OPTIONS)}")
+        return {k: v for k, v in options.items() if k in RESET_OPTIONS}
+
+    def _check_time_limit(self, scenario: Scenario) -> None:
+        """Warn once if a TimeLimit from the spec would cut this flight before its end."""
+        limit = getattr(self.spec, "max_episode_steps", None) if self.spec is not None else None
+        need = flight_steps(scenario.duration_s, self.decision_frames, self.batch.frame_s)
+        if limit is not None and need > limit and "_time_limit" not in self._warned_options:
+            self._warned_options.add("_time_limit")
+            gym.logger.warn(f"a flight of {scenario.duration_s} s needs {need} steps but max_episode_steps = {limit} "
+                            f"truncates it earlier; pass gym.make(..., max_episode_steps={need}) or more")
 
     def _obs(self, i: int) -> np.ndarray:
         return np.clip(self.batch.observation(i), -OBS_LIMIT, OBS_LIMIT)
 
 
 def _check_action(action) -> int:
-    """A single integer action in {0, 1, 2}; anything else raises a ValueError saying what is allowed."""
-    if isinstance(action, (int, np.integer)) and not isinstance(action, bool) and 0 <= action <= 2:
+    """A single integer action in {0, 1, 2} (a Python or numpy integer, or a 0-d integer array; not a
+    bool); anything else raises a ValueError saying what is allowed."""
+    if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)) and 0 <= action <= 2:
         return int(action)  # the common case, without numpy's overhead
-    a = np.asarray(action)
-    if a.size != 1 or not (np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_):
-        raise ValueError(f"action must be one integer in {{0, 1, 2}} (keep, passivate actuator 1, passivate "
-                         f"actuator 2), got {action!r}")
-    v = int(a.reshape(-1)[0])
+    allowed = "0 (keep), 1 (passivate actuator 1) or 2 (passivate actuator 2)"
+    a = np.asarray(action) if isinstance(action, np.ndarray) else None
+    if a is None or a.ndim != 0 or not np.issubdtype(a.dtype, np.integer):
+        if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
+            raise ValueError(f"action must be {allowed}, got {int(action)}")
+        raise ValueError(f"action must be one integer, {allowed} (not a bool, a float or an array of shape "
+                         f"other than ()), got {action!r}")
+    v = int(a)
     if v not in (0, 1, 2):
-        raise ValueError(f"action must be 0 (keep), 1 (passivate actuator 1) or 2 (passivate actuator 2), got {v}")
+        raise ValueError(f"action must be {allowed}, got {v}")
     return v

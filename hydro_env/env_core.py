@@ -19,6 +19,7 @@ from . import fatigue as F
 from .observe import N_NOISE, observe_batch
 from .params import PlantParameters
 from .plant import kernel as K
+from .plant import failures as FL
 from .plant import layout as L
 
 # observation features per 500 Hz frame, and the fixed physical ranges that scale them to ~[-1, 1]
@@ -29,6 +30,25 @@ N_FEATURES = len(FEATURES)
 
 
 REWARD_TERMS = ("damage", "false_passivation", "structure", "surface_lost")
+DAMAGE_POINTS = ("rod_1", "lug_1", "rod_2", "lug_2")  # the four rupture points, in fatigue-counter order
+# OMF kind codes: OMF_KIND_NAMES[info["omf_kind"]]; 0 = no OMF
+OMF_KIND_NAMES = tuple(sorted(FL.FAILURE_TYPES, key=FL.FAILURE_TYPES.get))
+assert OMF_KIND_NAMES[0] == "none" and [FL.FAILURE_TYPES[k] for k in OMF_KIND_NAMES] == list(range(len(OMF_KIND_NAMES)))
+# info["diverged_state"] indexes this table (-1: not diverged)
+STATE_NAMES = L.STATE_NAMES
+DAMAGING_UNKNOWN = -1
+
+# The info of every step (single env, native batch, Gymnasium's sync/async vectors): the same keys at
+# every step of every flight, each a Python bool, int or float (a bool / int64 / float64 array in a
+# batch). The env docstring's "Info" table describes them.
+INFO_KEYS = (("time_s", float), ("budget", float), ("budget_used", float), ("damage_rate_per_s", float)) \
+    + tuple((f"damage_{p}", float) for p in DAMAGE_POINTS) \
+    + tuple((f"reward_{t}", float) for t in REWARD_TERMS) \
+    + (("passivated_1", bool), ("passivated_2", bool), ("detection_time_s", float), ("correct_isolation", bool),
+       ("omf_present", bool), ("omf_active", bool), ("omf_lane", int), ("omf_kind", int), ("omf_onset_s", float),
+       ("omf_frequency_hz", float), ("omf_amplitude", float), ("damaging", int), ("diverged", bool),
+       ("diverged_state", int), ("scenario_seed", int))
+assert [k for k, _t in INFO_KEYS].index("diverged_state") == 4 + len(DAMAGE_POINTS) + len(REWARD_TERMS) + 13
 
 
 @dataclass(frozen=True)
@@ -125,18 +145,27 @@ class PlantBatch:
         self._fat_scratch = np.zeros(self.fat.shape[2])
         # episode bookkeeping
         self.scenarios = [None] * n
+        self.ready = False  # every plant has been reset once (stepping before that is refused)
         # each plant's command and hinge-moment series, padded into (n, longest) arrays: one gather
         # fills every plant's inputs; last_input[i] is the last frame of plant i's series
         self.cmd_pad = np.zeros((n, 1))
         self.hm_pad = np.zeros((n, 1))
+        # the flight's OMF; a healthy flight has the info's "no OMF" values: lane 0, kind 0, onset +inf
+        # (never), frequency and amplitude 0 (no NaN in the info: Gymnasium's checker compares infos with ==)
         self.omf_onset_s = np.full(n, np.inf)
         self.omf_lane = np.zeros(n, dtype=np.int64)
+        self.omf_kind = np.zeros(n, dtype=np.int64)
+        self.omf_frequency_hz = np.zeros(n)
+        self.omf_amplitude = np.zeros(n)
+        self.damaging = np.full(n, DAMAGING_UNKNOWN, dtype=np.int64)
+        self.diverged_state = np.full(n, -1, dtype=np.int64)
         self.last_input = np.zeros(n, dtype=np.int64)
         self.frame = np.zeros(n, dtype=np.int64)
         self.n_frames = np.zeros(n, dtype=np.int64)
         self.damage_prev = np.zeros(n)
         self.passivated_at = np.full((n, 2), -1.0)
-        self.detection_time = np.full(n, np.nan)
+        self.detection_time = np.full(n, np.inf)
+        self._info = np.zeros((n, N_INFO))
 
     def fork(self) -> "PlantBatch":
         """An independent copy in the current state (every array copied; scenarios shared, they are
@@ -148,14 +177,44 @@ class PlantBatch:
         new.scenarios = list(self.scenarios)
         return new
 
+    def save_rows(self, idx: np.ndarray) -> dict:
+        """Plants ``idx``'s rows of every per-plant array (restore_rows puts them back)."""
+        return {k: v[idx].copy() for k, v in vars(self).items()
+                if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == self.n}
+
+    def restore_rows(self, idx: np.ndarray, saved: dict) -> None:
+        for k, rows in saved.items():
+            getattr(self, k)[idx] = rows
+
     # ------------------------------------------------------------------ reset
-    def reset_plant(self, i: int, scenario) -> None:
+    def prepare(self, scenario, damaging: int | None = None) -> tuple:
+        """Everything a reset of one plant with ``scenario`` needs, checked, without touching any
+        plant (a batched reset prepares every plant before it resets the first: all or nothing).
+        ``damaging``: the flight's "damaging if left alone" label when the caller knows it."""
         values = scenario.parameter_values(self.base_params)
         p = PlantParameters(values)
         if not np.array_equal(p.glob, self.gp):
             raise ValueError("a scenario may only change per-actuator parameters (tolerances); the global "
                              "parameters must equal the environment's")
+        if damaging is None:
+            damaging = 0 if scenario.omf is None else DAMAGING_UNKNOWN
+        elif isinstance(damaging, (bool, np.bool_)):
+            damaging = int(damaging)
+        elif not (isinstance(damaging, (int, np.integer)) and damaging in (-1, 0, 1)):
+            raise ValueError(f"damaging must be a bool or -1 (unknown), 0, 1, got {damaging!r}")
+        if scenario.omf is None and damaging == 1:
+            raise ValueError("damaging = 1 for a healthy flight (no OMF): a healthy flight is never damaging")
         x, d = p.initial_state()
+        cmd = np.asarray(scenario.command_deg(self.frame_s), dtype=np.float64)
+        hm = np.asarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
+        return scenario, p, x, d, cmd, hm, int(damaging)
+
+    def reset_plant(self, i: int, scenario, damaging: int | None = None) -> None:
+        self.reset_prepared(i, self.prepare(scenario, damaging))
+
+    def reset_prepared(self, i: int, prepared: tuple) -> None:
+        """Reset plant i from ``prepare``'s output and run the first computer frame."""
+        scenario, p, x, d, cmd, hm, damaging = prepared
         self.x[i], self.d[i], self.lp[i] = x, d, p.lane
         self.fat[i] = F.kernel_rainflow_states(self.fat.shape[2] - F.STATE_HEADER)
         omf = scenario.omf_object()
@@ -163,8 +222,6 @@ class PlantBatch:
             omf.write(self.d[i])
         self.scenarios[i] = scenario
         self.n_frames[i] = scenario.n_frames(self.frame_s)
-        cmd = np.asarray(scenario.command_deg(self.frame_s), dtype=np.float64)
-        hm = np.asarray(scenario.hinge_moment_inlbf(self.frame_s), dtype=np.float64)
         n_in = len(cmd)
         if n_in > self.cmd_pad.shape[1]:
             grow = np.zeros((self.n, n_in - self.cmd_pad.shape[1]))
@@ -173,8 +230,14 @@ class PlantBatch:
         self.last_input[i] = n_in - 1
         self.cmd_pad[i, :n_in] = cmd
         self.hm_pad[i, :n_in] = hm
-        self.omf_onset_s[i] = np.inf if scenario.omf is None else float(scenario.omf["onset_s"])
-        self.omf_lane[i] = 0 if scenario.omf is None else int(scenario.omf["lane"])
+        o = scenario.omf
+        self.omf_onset_s[i] = np.inf if o is None else float(o["onset_s"])
+        self.omf_lane[i] = 0 if o is None else int(o["lane"])
+        self.omf_kind[i] = 0 if o is None else FL.FAILURE_TYPES[o["kind"]]
+        self.omf_frequency_hz[i] = 0.0 if o is None else float(o["frequency_hz"])
+        self.omf_amplitude[i] = 0.0 if o is None else float(o["amplitude"])
+        self.damaging[i] = damaging
+        self.diverged_state[i] = -1
         nz = scenario.noise
         self.noise[i] = (nz.lvdt_noise_in, nz.lvdt_quantum_in, nz.pressure_noise_psi, nz.pressure_quantum_psi,
                          nz.current_noise_ma)
@@ -185,16 +248,23 @@ class PlantBatch:
         self.damage_prev[i] = 0.0
         self.damage_now[i] = 0.0
         self.passivated_at[i] = -1.0
-        self.detection_time[i] = np.nan
+        self.detection_time[i] = np.inf
         self.history[i] = 0.0
         # one computer frame of history before the first decision: the window starts filled with it
         self._fill_inputs(i)  # frame 0
-        self._run(np.array([i]), frames=1)
+        bad = self._run(np.array([i]), frames=1)
+        if bad.size:
+            from .simulate import PlantDivergedError
+            s = int(self.status[i])
+            raise PlantDivergedError(f"plant {i} diverged in the first frame of its flight: state "
+                                     f"{L.STATE_NAMES[s]!r} = {self.x[i, s]:.6g} (scenario seed {scenario.seed})")
         feat = np.zeros((1, 1, N_FEATURES))
         sl = slice(i, i + 1)
         observe_batch(self.out[sl], self.d[sl], self.noise[sl], self.seeds[sl], np.zeros(1, dtype=np.int64), 1, feat)
         self.history[i, :] = feat[0, 0]
         self.frame[i] = 1
+        if not self.ready:
+            self.ready = all(sc is not None for sc in self.scenarios)
 
     # ------------------------------------------------------------------ stepping
     def _fill_inputs(self, i: int) -> None:
@@ -203,32 +273,26 @@ class PlantBatch:
         _gather_inputs(self.cmd_pad[sl], self.hm_pad[sl], self.frame[sl], self.last_input[sl], self.cmd[sl],
                        self.hm[sl])
 
-    def _run(self, idx: np.ndarray, frames: int) -> None:
+    def _run(self, idx: np.ndarray, frames: int) -> np.ndarray:
+        """Advance plants ``idx`` by ``frames`` frames; returns the plants that diverged (each stopped
+        where its state became non-finite or left its physical range, ``status`` naming the state)."""
         if frames == self.decision_frames and idx.size == self.n:
             self._advance(self.x, self.d, self.lp, self.gp, self.fat, self.fat_model, self.cmd, self.hm,
                           self.dx, self.aux, self.work, self.out, self.nsub, self.status)
-            bad = np.flatnonzero(self.status >= 0)
-        else:  # a subset or a partial window: the same kernel on copies of those rows
-            sl = (idx,)
-            x, d, fat = self.x[sl], self.d[sl], self.fat[sl]
-            out = np.zeros((idx.size, frames, K.N_SIG))
-            status = np.zeros(idx.size, dtype=np.int64)
-            K.advance_batch_serial(x, d, self.lp[sl], self.gp, fat, self.fat_model,
-                                   np.ascontiguousarray(self.cmd[sl][:, :frames]),
-                                   np.ascontiguousarray(self.hm[sl][:, :frames]), self.dx[sl], self.aux[sl],
-                                   self.work[sl], out, self.nsub, status)
-            self.x[sl], self.d[sl], self.fat[sl] = x, d, fat
-            self.out[sl, :frames] = out
-            bad = idx[np.flatnonzero(status >= 0)]
-            self.status[sl] = status
-        if bad.size:
-            from .simulate import PlantDivergedError
-            i = int(bad[0])
-            s = int(self.status[i])
-            t = self.d[i, L.D_FRAME] * self.frame_s
-            raise PlantDivergedError(f"plant {i} diverged: state {L.STATE_NAMES[s]!r} = {self.x[i, s]:.6g} became "
-                                     f"non-finite or left its physical range at t = {t:.4f} s (scenario seed "
-                                     f"{getattr(self.scenarios[i], 'seed', None)})")
+            return np.flatnonzero(self.status >= 0)
+        # a subset or a partial window: the same kernel on copies of those rows
+        sl = (idx,)
+        x, d, fat = self.x[sl], self.d[sl], self.fat[sl]
+        out = np.zeros((idx.size, frames, K.N_SIG))
+        status = np.zeros(idx.size, dtype=np.int64)
+        K.advance_batch_serial(x, d, self.lp[sl], self.gp, fat, self.fat_model,
+                               np.ascontiguousarray(self.cmd[sl][:, :frames]),
+                               np.ascontiguousarray(self.hm[sl][:, :frames]), self.dx[sl], self.aux[sl],
+                               self.work[sl], out, self.nsub, status)
+        self.x[sl], self.d[sl], self.fat[sl] = x, d, fat
+        self.out[sl, :frames] = out
+        self.status[sl] = status
+        return idx[np.flatnonzero(status >= 0)]
 
     def observation(self, i: int) -> np.ndarray:
         return (self.history[i] / FEATURE_SCALE).astype(np.float32).ravel()
@@ -250,11 +314,8 @@ class PlantBatch:
             t = self.frame[i] * self.frame_s
             self.passivated_at[i, lane] = t
             self.d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] = t
-            sc = self.scenarios[i]
-            failed_lane = None if sc.omf is None else int(sc.omf["lane"]) - 1
-            onset = math.inf if sc.omf is None else float(sc.omf["onset_s"])
-            if failed_lane == lane and t >= onset:
-                if math.isnan(self.detection_time[i]):
+            if self.omf_lane[i] == lane + 1 and t >= self.omf_onset_s[i]:
+                if self.detection_time[i] == math.inf:
                     self.detection_time[i] = t
             else:
                 false_pass[i] = True
@@ -262,11 +323,19 @@ class PlantBatch:
 
     def step(self, actions: np.ndarray):
         """Advance every plant one decision period. Returns (reward, terminated, truncated) arrays;
-        ``info(i)`` / ``info_arrays()`` describe the step afterwards."""
+        ``info(i)`` / ``info_arrays()`` describe the step afterwards. A plant that diverges ends only
+        its own flight: truncated, reward 0, its observation and damage those of the step before,
+        ``diverged_state`` naming the state; the others step on as if it had not."""
+        if not self.ready:
+            from gymnasium.error import ResetNeeded
+            raise ResetNeeded("call reset() before step(): the environment has no flight yet")
         false_pass = self.apply_actions(actions)
         m, w = self.decision_frames, self.window_frames
         _gather_inputs(self.cmd_pad, self.hm_pad, self.frame, self.last_input, self.cmd, self.hm)
-        self._run(np.arange(self.n), m)
+        bad = self._run(np.arange(self.n), m)
+        if bad.size:
+            self.diverged_state[bad] = self.status[bad]
+            kept = (self.history[bad].copy(), self.damage_now[bad].copy(), self.damage_prev[bad].copy())
         observe_batch(self.out, self.d, self.noise, self.seeds, self.frame, m, self.feats)
         if m >= w:
             self.history[:] = self.feats[:, m - w:]
@@ -278,49 +347,96 @@ class PlantBatch:
         rewards = np.empty(self.n)
         terminated = np.empty(self.n, dtype=np.bool_)
         truncated = np.empty(self.n, dtype=np.bool_)
+        if bad.size:
+            self.damage_now[bad] = kept[1]
         _score(self.damage_now, self.damage_prev, self.budget, self.passivated_at, false_pass, self.frame,
                self.n_frames, rc.damage_weight, rc.false_passivation_penalty, rc.structure_penalty,
                rc.surface_lost_penalty, self.d_used, self.terms, rewards, terminated, truncated)
+        if bad.size:
+            self.history[bad], self.damage_prev[bad] = kept[0], kept[2]
+            rewards[bad], self.terms[bad], self.d_used[bad] = 0.0, 0.0, 0.0
+            terminated[bad], truncated[bad] = False, False
+        _label_damaging(self.damaging, self.passivated_at, terminated, truncated, self.damage_now, self.budget)
+        truncated[bad] = True
         return rewards, terminated, truncated
 
+    def _info_table(self) -> np.ndarray:
+        """Every plant's info values but the seed, (n, len(INFO_KEYS) - 1) float64, in INFO_KEYS order."""
+        _fill_info(self.frame, self.frame_s, self.decision_frames * self.frame_s, self.budget, self.damage_now,
+                   self.d_used, self.terms, self.passivated_at, self.detection_time, self.omf_lane, self.omf_kind,
+                   self.omf_onset_s, self.omf_frequency_hz, self.omf_amplitude, self.damaging, self.diverged_state,
+                   self._info)
+        return self._info
+
     def info_arrays(self) -> dict:
-        """The info of every plant as arrays (gymnasium's vector info layout, masks added by the caller)."""
-        t = self.frame * self.frame_s
-        step_s = self.decision_frames * self.frame_s
-        onset, lane = self.omf_onset_s, self.omf_lane.copy()
-        return {"time_s": t.astype(float), "budget_used": self.damage_now.max(axis=1) / self.budget,
-                "damage_rate_per_s": self.d_used * self.budget / step_s, "damage": self.damage_now.copy(),
-                "omf_active": t >= onset, "omf_lane": lane, "lanes_passivated": self.passivated_at >= 0,
-                "detection_time_s": self.detection_time.copy(), "reward_terms": self.terms.copy()}
+        """The info of every plant (INFO_KEYS, module doc), each an (n,) bool, int64 or float64 array."""
+        table = self._info_table()
+        out = {k: table[:, j].astype(_DTYPES[t]) for j, (k, t) in enumerate(INFO_KEYS[:-1])}
+        out["scenario_seed"] = self.seeds.astype(np.int64)
+        return out
 
     def info(self, i: int) -> dict:
-        sc = self.scenarios[i]
-        t = float(self.frame[i] * self.frame_s)
-        damages = self.damage_now[i]
-        d_used = float(self.d_used[i])
-        terms = dict(zip(REWARD_TERMS, (float(v) for v in self.terms[i])))
-        damage = float(np.max(damages))
-        omf = sc.omf
-        step_s = self.decision_frames * self.frame_s
-        failed_lane = None if omf is None else int(omf["lane"])
-        passivated = tuple(bool(v >= 0) for v in self.passivated_at[i])
-        correct = None
-        if failed_lane is not None:
-            correct = passivated[failed_lane - 1] and not passivated[2 - failed_lane]
-        return {
-            "time_s": t,
-            "reward_terms": terms,
-            "damage": {"rod_1": float(damages[0]), "lug_1": float(damages[1]), "rod_2": float(damages[2]),
-                       "lug_2": float(damages[3])},
-            "damage_rate_per_s": d_used * self.budget / step_s,
-            "budget_used": damage / self.budget,
-            "budget": self.budget,
-            "omf_active": bool(omf is not None and t >= float(omf["onset_s"])),
-            "omf_onset_s": None if omf is None else float(omf["onset_s"]),
-            "omf_lane": failed_lane,
-            "omf_kind": None if omf is None else omf["kind"],
-            "detection_time_s": None if math.isnan(self.detection_time[i]) else float(self.detection_time[i]),
-            "lanes_passivated": passivated,
-            "correct_isolation": correct,
-            "scenario_seed": getattr(sc, "seed", None),
-        }
+        """Plant i's info: INFO_KEYS as Python bools, ints and floats."""
+        out = {k: t(v) for (k, t), v in zip(INFO_KEYS, self._info_table()[i].tolist())}
+        out["scenario_seed"] = int(self.seeds[i])
+        return out
+
+
+_DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
+N_INFO = len(INFO_KEYS) - 1  # scenario_seed (an int64, not exact in float64) comes from PlantBatch.seeds
+assert INFO_KEYS[-1][0] == "scenario_seed"
+
+
+@njit(cache=True)
+def _fill_info(frame, frame_s, step_s, budget, damage_now, d_used, terms, passivated_at, detection_time, omf_lane,
+               omf_kind, omf_onset_s, omf_frequency_hz, omf_amplitude, damaging, diverged_state, out):
+    """The info values of every plant (INFO_KEYS order, without scenario_seed) into out[i]."""
+    n_points = damage_now.shape[1]
+    for i in range(frame.shape[0]):
+        t = frame[i] * frame_s
+        worst = damage_now[i, 0]
+        for r in range(1, n_points):
+            worst = max(worst, damage_now[i, r])
+        p1 = passivated_at[i, 0] >= 0.0
+        p2 = passivated_at[i, 1] >= 0.0
+        lane = omf_lane[i]
+        out[i, 0] = t
+        out[i, 1] = budget
+        out[i, 2] = worst / budget
+        out[i, 3] = d_used[i] * budget / step_s
+        for r in range(n_points):
+            out[i, 4 + r] = damage_now[i, r]
+        j = 4 + n_points
+        for r in range(terms.shape[1]):
+            out[i, j + r] = terms[i, r]
+        j += terms.shape[1]
+        out[i, j] = p1
+        out[i, j + 1] = p2
+        out[i, j + 2] = detection_time[i]
+        out[i, j + 3] = (lane == 1 and p1 and not p2) or (lane == 2 and p2 and not p1)
+        out[i, j + 4] = lane > 0
+        out[i, j + 5] = t >= omf_onset_s[i]
+        out[i, j + 6] = lane
+        out[i, j + 7] = omf_kind[i]
+        out[i, j + 8] = omf_onset_s[i]
+        out[i, j + 9] = omf_frequency_hz[i]
+        out[i, j + 10] = omf_amplitude[i]
+        out[i, j + 11] = damaging[i]
+        out[i, j + 12] = diverged_state[i] >= 0
+        out[i, j + 13] = diverged_state[i]
+
+
+@njit(cache=True)
+def _label_damaging(damaging, passivated_at, terminated, truncated, damage_now, budget):
+    """The "damaging if left alone" label, where it was unknown and the flight shows it: a flight
+    nobody passivated that spent its budget (1) or reached its end without spending it (0)."""
+    for i in range(damaging.shape[0]):
+        if damaging[i] != -1 or passivated_at[i, 0] >= 0.0 or passivated_at[i, 1] >= 0.0:
+            continue
+        worst = damage_now[i, 0]
+        for r in range(1, damage_now.shape[1]):
+            worst = max(worst, damage_now[i, r])
+        if worst / budget >= 1.0:
+            damaging[i] = 1
+        elif truncated[i]:
+            damaging[i] = 0

@@ -19,7 +19,7 @@ def render_frame(batch, i: int, info: dict) -> np.ndarray:
     ax.plot([0, np.cos(th)], [0, -np.sin(th)], lw=4, color="C0")
     for lane, y in ((0, 0.25), (1, -0.25)):
         xp = row[K.SIG_RAM + lane]
-        ax.barh(y - 0.6, xp, height=0.15, color="C1" if info.get("lanes_passivated", (False, False))[lane] else "C2")
+        ax.barh(y - 0.6, xp, height=0.15, color="C1" if info.get(f"passivated_{lane + 1}", False) else "C2")
     ax.set_xlim(-1.2, 1.2)
     ax.set_ylim(-1.2, 1.0)
     ax.set_title(f"surface {row[K.SIG_SURFACE_DEG]:+.2f} deg (x10)", fontsize=8)

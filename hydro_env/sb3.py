@@ -9,23 +9,34 @@ bootstrapping; wrap with ``VecMonitor`` for episode statistics. Needs the ``trai
 from __future__ import annotations
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from .env_core import INFO_KEYS
 from .vector_env import ElevatorOMFVectorEnv
+
+_KEYS = tuple(k for k, _t in INFO_KEYS)
+
+
+def _per_env(infos: dict, n: int) -> list[dict]:
+    """The vector info (arrays) as one dict of Python values per env (SB3's layout)."""
+    cols = [infos[k].tolist() for k in _KEYS]
+    return [dict(zip(_KEYS, row)) for row in zip(*cols)]
 
 
 class SB3VecEnv(VecEnv):
     def __init__(self, num_envs: int = 8, seed: int | None = None, **env_kwargs):
-        self.venv = ElevatorOMFVectorEnv(num_envs=num_envs, **env_kwargs)
+        # SAME_STEP: SB3 expects the next flight's first observation with the last one's terminal_observation
+        self.venv = ElevatorOMFVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._seed = seed
         self._actions = None
         self.render_mode = self.venv.render_mode
 
     def reset(self):
-        obs, _infos = self.venv.reset(seed=self._seed)
+        obs, infos = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's random stream
-        self.reset_infos = [self.venv.batch.info(i) for i in range(self.num_envs)]
+        self.reset_infos = _per_env(infos, self.num_envs)
         return obs
 
     def step_async(self, actions):
@@ -34,14 +45,12 @@ class SB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
-        out = []
+        out = _per_env(infos, self.num_envs)
         final = self.venv.last_final_infos
-        for i in range(self.num_envs):
-            info = final[i] if dones[i] else self.venv.batch.info(i)
-            if dones[i]:
-                info["terminal_observation"] = infos["final_obs"][i]
-                info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            out.append(info)
+        for i in np.flatnonzero(dones):
+            info = out[i] = final[int(i)]
+            info["terminal_observation"] = infos["final_obs"][i]
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones, out
 
     def seed(self, seed=None):

@@ -66,11 +66,12 @@ def fly(args):
         obs, r, term, trunc, info = env.step(mon.act(obs))
         if term or trunc:
             break
-    passivated = any(info["lanes_passivated"])
+    passivated = info["passivated_1"] or info["passivated_2"]
     omf = scenario.omf is not None
     false = passivated and not info["correct_isolation"]
     det = omf and bool(info["correct_isolation"])
-    delay = (info["detection_time_s"] - info["omf_onset_s"]) if det and info["detection_time_s"] is not None else np.nan
+    t_det = info["detection_time_s"]  # +inf: not passivated after the onset
+    delay = t_det - info["omf_onset_s"] if det and np.isfinite(t_det) else np.nan
     return false, det, info["budget_used"] >= 1.0, delay, omf
 
 

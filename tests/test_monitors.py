@@ -50,7 +50,7 @@ def test_catches_and_isolates(monitor, lane):
     t, a, budget = first
     assert a == lane
     assert t >= 1.0 and budget < 1.0
-    assert info["lanes_passivated"][lane - 1] and not info["lanes_passivated"][2 - lane]
+    assert info[f"passivated_{lane}"] and not info[f"passivated_{3 - lane}"]
     assert info["correct_isolation"] is True and info["budget_used"] < 1.0
 
 
@@ -60,7 +60,7 @@ def test_silent_on_healthy(monitor, seed):
     assert scenario.omf is None
     actions, info = _fly(monitor, scenario)
     assert all(a == 0 for _, a, _ in actions)
-    assert info["lanes_passivated"] == (False, False)
+    assert not info["passivated_1"] and not info["passivated_2"]
 
 
 # ------------------------------------------------------------------ fusion: the cases the others miss
@@ -92,7 +92,7 @@ def test_fusion_isolates_a_lying_lvdt(lane):
     actions, info = _fly(monitors.BUILTIN["fusion"](), _loaded_scenario(lane, "lvdt_liquid", 10.0, 0.05))
     t, a, _ = next((t, a, b) for t, a, b in actions if a)
     assert a == lane and t >= 1.0
-    assert info["lanes_passivated"][lane - 1] and not info["lanes_passivated"][2 - lane]
+    assert info[f"passivated_{lane}"] and not info[f"passivated_{3 - lane}"]
 
 
 def test_tune_replay_is_the_flight():
