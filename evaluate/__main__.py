@@ -1,4 +1,4 @@
-"""Command line: ``python -m evaluate [validate|benchmark|campaign|tune|bench|calibrate|convergence|damage-map] ...``.
+"""Command line: ``python -m evaluate [validate|benchmark|campaign|tune|bench|dataset|calibrate|convergence|damage-map] ...``.
 
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
@@ -67,6 +67,20 @@ def build_parser():
         t.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
         t.add_argument("--jobs", type=int, default=None, help="CPUs of a local Ray instance (default all cores)")
         t.add_argument("--out", metavar="DIR", default="results/tune", help="Ray Tune storage and best-config JSON")
+    ds = sub.add_parser("dataset", help="record flights of a monitor / policy into a Minari dataset (docs/datasets.md)")
+    ds.add_argument("--monitor", required=True, help="name | module:Class | policy:FILE (trusted files only)")
+    ds.add_argument("--suite", default=None, help="smoke | dev | test | sweep (with --n: its first N flights)")
+    ds.add_argument("--n", type=int, default=None, help="without --suite: N scenarios of the default generator")
+    ds.add_argument("--seed", type=int, default=0, help="without --suite: the first generated scenario's seed")
+    ds.add_argument("--out", metavar="DIR", required=True, help="datasets folder (MINARI_DATASETS_PATH)")
+    ds.add_argument("--format", default="hdf5", help="hdf5 | arrow")
+    ds.add_argument("--id", default=None, help="Minari dataset id (default hydro_omf/SUITE-MONITOR-v0)")
+    ds.add_argument("--no-reference", action="store_true",
+                    help="do not fly the 'keep' reference first (the 'damaging' label is then known only at the "
+                         "end of flights nobody passivated)")
+    ds.add_argument("--force", action="store_true", help="replace an existing dataset of the same id")
+    ds.add_argument("--measure", action="store_true",
+                    help="measure the recording overhead over the plain env and the size per flight instead")
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -118,7 +132,7 @@ def main(argv=None):
         a = ap.parse_args(argv)
         return report(a.out, a.jobs)
     args = build_parser().parse_args(argv)
-    if args.command not in ("benchmark", "campaign", "tune"):
+    if args.command not in ("benchmark", "campaign", "tune", "dataset"):
         return _run(args)
     try:
         return _run(args)
@@ -159,6 +173,10 @@ def _run(args):
             return ray_tune.main_policy(args.samples, args.n, args.timesteps, args.seed, args.out, args.address,
                                         args.jobs)
         build_parser().parse_args(["tune", "--help"])
+    if args.command == "dataset":
+        from .datasets import main as dsmain
+        return dsmain(args.monitor, args.suite, args.n, args.out, args.format, args.id, args.seed,
+                      not args.no_reference, args.force, args.measure)
     if args.command == "bench":
         from .bench import main as bmain
         return bmain(args.json, args.seconds)
