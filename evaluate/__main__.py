@@ -1,4 +1,5 @@
-"""Command line: ``python -m evaluate [validate|benchmark|campaign|tune|bench|dataset|calibrate|convergence|damage-map] ...``.
+"""Command line: ``python -m evaluate COMMAND ...`` (validate, benchmark, campaign, tune, bench, dataset,
+calibrate, convergence, damage-map).
 
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).

@@ -68,7 +68,7 @@ class ElevatorOMFEnv(gym.Env):
     scatter factor of 4, pro-rated to ``exposure_s``): ``-damage_weight * dD/B`` per step (the Miner
     damage of the worst of the four rupture points, rod and lug of each actuator), ``-false_passivation_penalty``
     when a healthy actuator is passivated, ``-structure_penalty`` when the budget is spent and
-    ``-surface_lost_penalty`` when both actuators are passivated. Every term is in ``info["reward_terms"]``.
+    ``-surface_lost_penalty`` when both actuators are passivated. Each term is in the info (``reward_damage``, ...).
 
     ## Starting State
 
@@ -221,7 +221,9 @@ class ElevatorOMFEnv(gym.Env):
         """The flight to fly and its "damaging" label (None: the env works it out) from the reset options."""
         options = self._known_options(options)
         sc = options.get("scenario")
-        scenario = as_scenario(sc) if sc is not None else self.generator.sample(int(self.np_random.integers(0, 2 ** 31 - 1)))
+        if sc is not None:
+            return as_scenario(sc), options.get("damaging")
+        scenario = self.generator.sample(int(self.np_random.integers(0, 2 ** 31 - 1)))
         return scenario, options.get("damaging")
 
     def _known_options(self, options) -> dict:

@@ -360,24 +360,27 @@ class PlantBatch:
         truncated[bad] = True
         return rewards, terminated, truncated
 
-    def _info_table(self) -> np.ndarray:
-        """Every plant's info values but the seed, (n, len(INFO_KEYS) - 1) float64, in INFO_KEYS order."""
+    def _info_table(self, table: np.ndarray) -> np.ndarray:
+        """Every plant's info values but the seed into ``table``, (n, len(INFO_KEYS) - 1) float64, in
+        INFO_KEYS order."""
         _fill_info(self.frame, self.frame_s, self.decision_frames * self.frame_s, self.budget, self.damage_now,
                    self.d_used, self.terms, self.passivated_at, self.detection_time, self.omf_lane, self.omf_kind,
                    self.omf_onset_s, self.omf_frequency_hz, self.omf_amplitude, self.damaging, self.diverged_state,
-                   self._info)
-        return self._info
+                   table)
+        return table
 
     def info_arrays(self) -> dict:
-        """The info of every plant (INFO_KEYS, module doc), each an (n,) bool, int64 or float64 array."""
-        table = self._info_table()
-        out = {k: table[:, j].astype(_DTYPES[t]) for j, (k, t) in enumerate(INFO_KEYS[:-1])}
+        """The info of every plant (INFO_KEYS, module doc), each an (n,) bool, int64 or float64 array
+        (the float ones are columns of one fresh table: no copies)."""
+        table = self._info_table(np.empty((self.n, N_INFO)))
+        out = {k: table[:, j] if t is float else table[:, j].astype(_DTYPES[t])
+               for j, (k, t) in enumerate(INFO_KEYS[:-1])}
         out["scenario_seed"] = self.seeds.astype(np.int64)
         return out
 
     def info(self, i: int) -> dict:
         """Plant i's info: INFO_KEYS as Python bools, ints and floats."""
-        out = {k: t(v) for (k, t), v in zip(INFO_KEYS, self._info_table()[i].tolist())}
+        out = {k: t(v) for (k, t), v in zip(INFO_KEYS, self._info_table(self._info)[i].tolist())}
         out["scenario_seed"] = int(self.seeds[i])
         return out
 

@@ -160,8 +160,9 @@ class ElevatorOMFVectorEnv(VectorEnv):
 
     def _infos(self) -> dict:
         out = self.batch.info_arrays()
-        for k in list(out):
-            out[f"_{k}"] = np.ones(self.num_envs, dtype=bool)
+        masks = np.ones((len(out), self.num_envs), dtype=bool)  # every env has every key: one block, a row each
+        for k, m in zip(list(out), masks):
+            out[f"_{k}"] = m
         return out
 
     def render(self):

@@ -66,7 +66,8 @@ def test_recover_environment_and_replay_in_a_fresh_process(dpath):
             "ds = minari.load_dataset('hydro_omf/fresh-v0'); env = ds.recover_environment(); "
             "print(type(env.unwrapped).__name__, env.spec.max_episode_steps, "
             "all(np.array_equal(D.replay(ds, i, env), ds[i].observations) for i in range(ds.total_episodes)))")
-    env = dict(os.environ, MINARI_DATASETS_PATH=str(dpath), PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, MINARI_DATASETS_PATH=str(dpath),
+               PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=str(dpath))
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-3:] == ["ElevatorOMFEnv", "500", "True"]

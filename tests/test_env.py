@@ -194,8 +194,9 @@ def test_sb3_ppo_trains_on_the_batch():
 
 
 # ------------------------------------------------------------------ info schema, vector modes, spec
+# 10-step flights: autoresets come fast
 TINY = ScenarioGenerator(duration_s=0.2, segment_duration_range_s=(0.1, 0.2), healthy_fraction=0.5,
-                         onset_fraction_range=(0.0, 0.3), gust_duration_range_s=(0.1, 0.2))  # 10-step flights: autoresets come fast
+                         onset_fraction_range=(0.0, 0.3), gust_duration_range_s=(0.1, 0.2))
 KEYS = [k for k, _t in hydro_env.INFO_KEYS]
 
 
