@@ -101,8 +101,14 @@ class ElevatorOMFVectorEnv(VectorEnv):
         except Exception:
             self._rngs = saved
             raise
-        for i, p in enumerate(prepared):
-            self.batch.reset_prepared(i, p)
+        snapshot = self.batch.fork()
+        try:
+            for i, p in enumerate(prepared):
+                self.batch.reset_prepared(i, p)
+        except Exception:  # a flight diverging in its first frame: the batch as it was
+            vars(self.batch).update(vars(snapshot))
+            self._rngs = saved
+            raise
         self._steps[:] = 0
         self._autoreset[:] = False
         return self._obs(), self._infos()

@@ -354,6 +354,21 @@ def test_bad_actions_step_before_reset_and_atomic_batched_reset():
         if isinstance(v, np.ndarray):
             assert np.array_equal(v, getattr(venv.batch, k), equal_nan=True), k
     assert venv.batch.scenarios == before.scenarios
+    # a second flight that diverges in its first frame (reset runs one frame) leaves the batch as it was too
+    from hydro_env.simulate import PlantDivergedError
+    boom = ElevatorOMFVectorEnv(num_envs=2, scenario_generator=SHORT)
+    boom.reset(seed=0)
+    before = boom.batch.fork()
+    real = boom.batch.reset_prepared
+
+    def diverge_second(i, prepared):
+        if i == 1:
+            raise PlantDivergedError("plant 1 diverged in the first frame of its flight")
+        real(i, prepared)
+    boom.batch.reset_prepared = diverge_second
+    with pytest.raises(PlantDivergedError):
+        boom.reset(seed=5)
+    assert np.array_equal(boom.batch.x, before.x) and boom.batch.scenarios == before.scenarios
 
 
 def test_a_diverging_plant_ends_only_its_own_flight():
