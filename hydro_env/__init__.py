@@ -11,11 +11,13 @@ __version__ = "0.1.0"
 
 import gymnasium as _gym
 
+from .env import flight_steps  # noqa: E402
 from .env_core import INFO_KEYS, OMF_KIND_NAMES, STATE_NAMES  # noqa: F401,E402  (the info's tables)
+from .scenarios import ScenarioGenerator as _Generator  # noqa: E402
 
 ENV_ID = "HydroOMF/ElevatorOMF-v0"
-# every flight of the default generator lasts 10 s = 500 steps of 20 ms (env.flight_steps)
-MAX_EPISODE_STEPS = 500
+# every flight of the default generator has the same length: 10 s = 500 steps of 20 ms
+MAX_EPISODE_STEPS = flight_steps(_Generator().duration_s)
 if ENV_ID not in _gym.registry:
     _gym.register(id=ENV_ID, entry_point="hydro_env.env:ElevatorOMFEnv",
                   vector_entry_point="hydro_env.vector_env:ElevatorOMFVectorEnv", max_episode_steps=MAX_EPISODE_STEPS)

@@ -140,9 +140,9 @@ class ElevatorOMFEnv(gym.Env):
     | ``parameter_set_name`` | ``"calibrated_nominal"`` | base plant parameters (hydro_env.params.parameter_set) |
     | ``scenario_generator`` | ``ScenarioGenerator()`` | the scenario distribution (or a mapping of its fields) |
     | ``reward`` | ``RewardConfig()`` | reward weights (or a mapping of them) |
-
-    Mappings make ``env.spec`` -> ``to_json()`` -> ``gym.make`` give the same env.
     | ``render_mode`` | None | ``"rgb_array"`` |
+
+    The mappings make ``env.spec`` -> ``to_json()`` -> ``gym.make`` give the same env.
 
     ## Version History
 
@@ -162,12 +162,12 @@ class ElevatorOMFEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if isinstance(reward, Mapping):
-            reward = RewardConfig(**reward)
+            reward = _from_mapping(RewardConfig, "reward", reward)
         if not isinstance(reward, (RewardConfig, type(None))):
             raise ValueError(f"reward must be a RewardConfig or a mapping of its fields, got {type(reward).__name__}")
         self.reward_config = reward or RewardConfig()
         if isinstance(scenario_generator, Mapping):  # e.g. from a JSON spec (dataclasses.asdict of the generator)
-            scenario_generator = ScenarioGenerator(**scenario_generator)
+            scenario_generator = _from_mapping(ScenarioGenerator, "scenario_generator", scenario_generator)
         self.generator = scenario_generator or ScenarioGenerator()
         if not isinstance(self.generator, ScenarioGenerator):
             raise ValueError("scenario_generator must be a hydro_env.scenarios.ScenarioGenerator or a mapping of "
@@ -251,6 +251,16 @@ class ElevatorOMFEnv(gym.Env):
 
     def _obs(self, i: int) -> np.ndarray:
         return np.clip(self.batch.observation(i), -OBS_LIMIT, OBS_LIMIT)
+
+
+def _from_mapping(cls, name: str, fields: Mapping):
+    """``cls(**fields)``; unknown field names give a ValueError naming them and the allowed ones."""
+    import dataclasses
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(str(k) for k in fields if k not in allowed)
+    if unknown:
+        raise ValueError(f"{name}: unknown field(s) {unknown}; allowed: {allowed}")
+    return cls(**fields)
 
 
 def _check_action(action) -> int:

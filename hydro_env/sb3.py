@@ -18,7 +18,7 @@ from .vector_env import ElevatorOMFVectorEnv
 _KEYS = tuple(k for k, _t in INFO_KEYS)
 
 
-def _per_env(infos: dict, n: int) -> list[dict]:
+def _per_env(infos: dict) -> list[dict]:
     """The vector info (arrays) as one dict of Python values per env (SB3's layout)."""
     cols = [infos[k].tolist() for k in _KEYS]
     return [dict(zip(_KEYS, row)) for row in zip(*cols)]
@@ -36,7 +36,7 @@ class SB3VecEnv(VecEnv):
     def reset(self):
         obs, infos = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's random stream
-        self.reset_infos = _per_env(infos, self.num_envs)
+        self.reset_infos = _per_env(infos)
         return obs
 
     def step_async(self, actions):
@@ -45,7 +45,7 @@ class SB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
-        out = _per_env(infos, self.num_envs)
+        out = _per_env(infos)
         final = self.venv.last_final_infos
         for i in np.flatnonzero(dones):
             info = out[i] = final[int(i)]

@@ -315,6 +315,9 @@ def test_spec_round_trip_unknown_options_and_time_limit():
     o1, i1 = env.reset(seed=5)
     o2, i2 = env2.reset(seed=5, options={"minari_autoseed": False})  # Minari's option: ignored, no warning
     assert np.array_equal(o1, o2) and i1["omf_lane"] == 2
+    for kwargs in ({"scenario_generator": {"duration": 1.0}}, {"reward": {"damage": 1.0}}):
+        with pytest.raises(ValueError, match="unknown field"):
+            ElevatorOMFEnv(**kwargs)
     with pytest.warns(UserWarning, match="ignored"):
         env2.reset(seed=5, options={"scenrio": None})
     # a default flight ends (the env truncates itself) at the registration's TimeLimit, not before or after
