@@ -581,13 +581,15 @@ class _Acc:
     """Mergeable per-(monitor, group) tallies of evaluate.benchmark.metrics()."""
 
     __slots__ = ("n", "n_omf", "n_healthy", "damaging", "caught", "det", "fp", "early", "wrong", "hours",
-                 "per_flight", "lat_s", "lat_periods", "budget")
+                 "per_flight", "lat_s", "lat_periods", "budget", "small", "small_ok", "liquid_min")
 
     def __init__(self):
         self.n = self.n_omf = self.n_healthy = self.damaging = self.caught = self.det = 0
         self.fp = self.early = self.wrong = 0
         self.hours = self.per_flight = 0.0
         self.lat_s, self.lat_periods, self.budget = array("d"), array("d"), array("d")
+        self.small = self.small_ok = 0
+        self.liquid_min = math.inf
 
     def add(self, o: Mapping) -> None:
         self.n += 1
@@ -608,17 +610,33 @@ class _Acc:
             if o["kind"] != "spring_rupture":
                 self.lat_periods.append(lat * o["frequency_hz"])
         self.budget.append(o["budget_used"])
+        if o["kind"] == "electrical_liquid":
+            from .benchmark import SMALL_LIQUID_MA
+            ok = o["detected"] and not o["wrong_lane"]
+            if SMALL_LIQUID_MA[0] <= o["amplitude"] <= SMALL_LIQUID_MA[1]:
+                self.small += 1
+                self.small_ok += bool(ok)
+            if ok:
+                self.liquid_min = min(self.liquid_min, o["amplitude"])
         self.early += bool(o["early_passivation"])
         self.wrong += bool(o["wrong_lane"])
         bad = o["wrong_lane"] or o["early_passivation"]
         self.per_flight += 0.0 if bad else 1.0 - min(o["budget_used"], 1.0)
 
     def metrics(self) -> dict:
+        from .benchmark import wilson_interval
+
         def pct(v, q):
             return float(np.percentile(np.asarray(v), q)) if len(v) else math.nan
         return {
             "n_flights": self.n,
             "damaging_detected": self.caught, "damaging_total": self.damaging,
+            "damaging_detected_ci95": wilson_interval(self.caught, self.damaging),
+            "false_passivation_ci95": wilson_interval(self.fp, self.n_healthy),
+            "wrong_lane_ci95": wilson_interval(self.wrong, self.n_omf),
+            "small_liquid_isolated": self.small_ok, "small_liquid_total": self.small,
+            "small_liquid_isolated_ci95": wilson_interval(self.small_ok, self.small),
+            "liquid_min_detected_ma": self.liquid_min if math.isfinite(self.liquid_min) else math.nan,
             "omf_detected": self.det, "omf_total": self.n_omf,
             "false_passivations": self.fp, "healthy_flights": self.n_healthy,
             "false_passivations_per_flight_hour": self.fp / self.hours if self.hours > 0 else math.nan,
