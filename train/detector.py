@@ -164,7 +164,8 @@ def windows(fl: Flights, idx_f: np.ndarray, end: np.ndarray, window_frames: int)
 
 
 # ------------------------------------------------------------------ the network
-def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=(2, 2, 2, 2, 1), k: int = 5,
+STRIDES, KERNEL = (2, 2, 2, 2, 1), 5  # the convolutions' strides and kernel (frames)
+def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=STRIDES, k: int = KERNEL,
                   hidden: int = 64):
     import torch
     from torch import nn
@@ -173,7 +174,7 @@ def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=(2,
         t = (t - k) // s + 1
     if t < 1:
         raise ValueError(f"window_frames = {window_frames} is too short for {len(strides)} convolutions of kernel {k} "
-                         f"and strides {tuple(strides)}; allowed: >= {_min_window(strides, k)}")
+                         f"and strides {tuple(strides)}; allowed: >= {min_window_frames(strides, k)}")
 
     class TemporalCNN(nn.Module):
         def __init__(self):
@@ -209,7 +210,8 @@ def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=(2,
     return net, arch
 
 
-def _min_window(strides, k: int) -> int:
+def min_window_frames(strides=STRIDES, k: int = KERNEL) -> int:
+    """The shortest window the network's convolutions fit in."""
     t = 1
     for s in reversed(tuple(strides)):
         t = (t - 1) * s + k
@@ -228,6 +230,7 @@ class TrainConfig:
     keep_weight: float = 1.0  # weight of the windows labelled keep
     seed: int = 0
     torch_threads: int = 2
+    mirror_augment: bool = True  # lane-mirror half of every batch
 
 
 def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None = None,
@@ -260,7 +263,7 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
         f, s = pick[:, 0], pick[:, 1]
         x = input_channels(windows(fl, f, ends[s], cfg.window_frames))
         y = labels[f, s].copy()
-        m = rng.random(cfg.batch_size) < 0.5
+        m = rng.random(cfg.batch_size) < (0.5 if cfg.mirror_augment else 0.0)
         x[m] = mirror_channels(x[m])
         y[m] = np.where(y[m] == 0, 0, 3 - y[m])
         wt = w_flight[f] * np.where(y == 0, cfg.keep_weight, 1.0)

@@ -53,7 +53,7 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
 
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
-        tune_scale: float = 1.0, log=print) -> str:
+        tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -62,6 +62,10 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--minutes must be a number in (0, 600], got {minutes!r}")
     if not (isinstance(data_scale, (int, float)) and 0 < data_scale <= 10):
         raise ValueError(f"--data-scale must be a number in (0, 10], got {data_scale!r}")
+    w_min = D.min_window_frames()
+    if not (isinstance(window_frames, int) and w_min <= window_frames <= 5000):
+        raise ValueError(f"--window-frames must be an integer in [{w_min}, 5000] (computer frames of 2 ms), "
+                         f"got {window_frames!r}")
     if os.path.exists(os.path.join(out, "detector.json")):
         raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
     os.makedirs(out, exist_ok=True)
@@ -101,7 +105,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     else:
         log(f"  teacher labels from {teacher}")
         labels = teacher_labels(train_fl, teacher)
-    cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed)
+    cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed,
+                        window_frames=int(window_frames), mirror_augment=bool(mirror_augment))
     log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
     net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
     if algo == "dagger":
@@ -179,11 +184,13 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--data-scale", type=float, default=1.0, help="scale of the training mixture (default 1)")
     ap.add_argument("--dagger-rounds", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--window-frames", type=int, default=250, help="frames (2 ms) the network sees (default 250)")
+    ap.add_argument("--no-mirror", action="store_true", help="no lane-mirror augmentation (an ablation)")
     ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
     a = ap.parse_args(argv)
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
-            ["python", "-m", "train", *argv])
+            ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2
