@@ -254,10 +254,10 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
     running = None
     u = 0
     while u < total:
-        frac = min(1.0, (time.perf_counter() - t0) / (60.0 * cfg.minutes))
+        frac = max((time.perf_counter() - t0) / (60.0 * cfg.minutes), u / total)  # the budget spent
         if frac >= 1.0:
             break
-        for g in opt.param_groups:  # cosine decay over the wall-clock budget
+        for g in opt.param_groups:  # cosine decay over the budget (wall clock or updates, whichever ends first)
             g["lr"] = cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * frac))
         pick = valid[rng.integers(0, len(valid), cfg.batch_size)]
         f, s = pick[:, 0], pick[:, 1]

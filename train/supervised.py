@@ -53,7 +53,8 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
 
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
-        tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, log=print) -> str:
+        tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
+        log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -62,6 +63,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--minutes must be a number in (0, 600], got {minutes!r}")
     if not (isinstance(data_scale, (int, float)) and 0 < data_scale <= 10):
         raise ValueError(f"--data-scale must be a number in (0, 10], got {data_scale!r}")
+    if not (isinstance(updates, int) and 1 <= updates <= 10_000_000):
+        raise ValueError(f"--updates must be an integer in [1, 10000000], got {updates!r}")
     w_min = D.min_window_frames()
     if not (isinstance(window_frames, int) and w_min <= window_frames <= 5000):
         raise ValueError(f"--window-frames must be an integer in [{w_min}, 5000] (computer frames of 2 ms), "
@@ -106,7 +109,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         log(f"  teacher labels from {teacher}")
         labels = teacher_labels(train_fl, teacher)
     cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed,
-                        window_frames=int(window_frames), mirror_augment=bool(mirror_augment))
+                        window_frames=int(window_frames), mirror_augment=bool(mirror_augment),
+                        max_updates=int(updates))
     log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
     net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
     if algo == "dagger":
@@ -186,11 +190,14 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--window-frames", type=int, default=250, help="frames (2 ms) the network sees (default 250)")
     ap.add_argument("--no-mirror", action="store_true", help="no lane-mirror augmentation (an ablation)")
+    ap.add_argument("--updates", type=int, default=100_000,
+                    help="stop after N optimiser updates even within --minutes (a fixed budget for ablations)")
     ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
     a = ap.parse_args(argv)
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
-            ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror)
+            ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror,
+            updates=a.updates)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2
