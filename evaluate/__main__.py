@@ -21,7 +21,7 @@ FORCE_HELP = "overwrite existing output files (default: refuse, before computing
 def build_parser():
     ap = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__)
     sub = ap.add_subparsers(dest="command")
-    v = sub.add_parser("validate", help="recompute the thesis's published results (VALIDATION.md rows)")
+    v = sub.add_parser("validate", help="recompute the thesis's published results (the validation rows)")
     v.add_argument("--json", metavar="FILE", help="write the rows as a JSON list")
     v.add_argument("--plots", metavar="DIR", help="write the thesis figures as PNG into DIR")
     v.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")

@@ -1,8 +1,9 @@
 """Fit of the loop-speed calibration (``python -m evaluate calibrate``), rerunnable by anyone.
 
-The printed parameters do not reproduce the thesis's loop speed (MODEL_NOTES). VALIDATION.md allows
-one reading of an ambiguous block or one named factor, fitted on the nominal STEP_P15_*, STEP_M25_*
-and FR_* rows only. The objective, fixed before the fit:
+The printed parameters do not reproduce the thesis's loop speed (docs/references.md#pid). The
+validation contract (docs/references.md#validation-contract) allows one reading of an ambiguous block
+or one named factor, fitted on the nominal STEP_P15_*, STEP_M25_* and FR_* rows only. The objective,
+fixed before the fit:
 
     J = sum over (STEP_P15_TR, STEP_P15_TD, STEP_M25_TR, STEP_M25_TD, FR_BW, FR_GM, FR_PM) of
         ((value - thesis) / half band width)^2,    subject to all eight fitted rows in their bands

@@ -2,8 +2,8 @@
 
 One sweep point: an OMF on actuator 1 from t = 0, command 0, no load; the loads, the surface and
 the ram are measured in the steady oscillation (whole periods after a transient of at least 1 s
-or one period), not in the start-up transient (MODEL_NOTES: Run_EF's first-period reading is
-dominated by it). The fatigue check compares, per frequency, the peak stress at each rupture
+or one period), not in the start-up transient (Run_EF's first-period reading is dominated by it:
+docs/references.md#run-ef). The fatigue check compares, per frequency, the peak stress at each rupture
 point with the stress the S-N curve allows at that cycle rate (10 % of life per 1-hour flight,
 scatter factor 4: thesis 4.3.1).
 """

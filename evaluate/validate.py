@@ -1,4 +1,7 @@
-"""Validation report: the thesis's published results (shared/reference/VALIDATION.md) recomputed.
+"""Validation report: the thesis's published results recomputed.
+
+The rows (ids, units, published values, bands) are the contract described in
+docs/references.md#validation-contract; this module's ``ROWS`` is where the table lives.
 
 Every row is computed twice: with the thesis parameters read literally ("literal") and with the one
 named calibration of the loop speed (``hydro_env.params.CALIBRATION``, fitted on the nominal
@@ -22,7 +25,9 @@ from hydro_env.rigs import ehsv_frequency_response, surface_frequency_response
 from . import metrics
 from .omf import omf_rows, run_sweep, sweep_point
 
-# (id, unit, thesis value as published, band) -- copied exactly from VALIDATION.md (a test checks it)
+# (id, unit, thesis value as published, band): the validation contract
+# (docs/references.md#validation-contract); tests/test_validation.py cross-checks it against the
+# project's external validation notes when they are present beside the checkout
 ROWS = [
     ("STEP_P15_TR", "s", "0.299", (0.27, 0.33)),
     ("STEP_P15_TD", "s", "0.221 (0.187 + 0.034)", (0.20, 0.245)),

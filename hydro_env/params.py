@@ -2,7 +2,8 @@
 
 * :func:`thesis_nominal`      ``Load_Parameters.m`` (Constantino 2010, Appendix) plus the model
   choices the thesis leaves open (marked ``# choice``, justified in docs/parameters.md).
-* :func:`thesis_force_fight`  ``ff_gen.m`` applied to the nominal set (typos read as MODEL_NOTES says).
+* :func:`thesis_force_fight`  ``ff_gen.m`` applied to the nominal set (typos read as
+  docs/references.md#tolerance-set says).
 * :func:`calibrated`          the loop-speed reading fitted on the nominal STEP_ and FR_ rows only
   (docs/validation.md).
 
@@ -93,7 +94,7 @@ def thesis_nominal() -> dict[str, Any]:
         "flapper_flow_gain_in3_s_per_in": 5.0,  # Kqp
         "spool_diameter_in": 0.2,
         "spool_end_length_in": 0.1,  # Vp = Av*0.1
-        "spool_mass": 0.25,  # Mv, used as is (MODEL_NOTES)
+        "spool_mass": 0.25,  # Mv, used as is (docs/references.md#units)
         "pilot_flow_pressure_coefficient": 4e-6,  # Kcp
         "bulk_modulus_psi": 1e5,  # Be
         # EHSV second stage (3.2.2.1.4)
@@ -143,8 +144,9 @@ def thesis_nominal() -> dict[str, Any]:
 def apply_force_fight_tolerances(p: Mapping[str, Any]) -> dict[str, Any]:
     """ff_gen.m: +-tolerances in opposite directions on the two lanes (thesis Appendix, 4.1.1).
 
-    Read as MODEL_NOTES says: D_K1 -> D_Kl, LO2/D_LO -> L02/D_L0, Theta02's stray parenthesis fixed,
-    chamber volumes recomputed from the new areas. The computer keeps the nominal kinematics.
+    Read as docs/references.md#tolerance-set says: D_K1 -> D_Kl, LO2/D_LO -> L02/D_L0, Theta02's
+    stray parenthesis fixed, chamber volumes recomputed from the new areas. The computer keeps the
+    nominal kinematics.
     """
     q = dict(p)
 

@@ -1,6 +1,6 @@
 """Amplitude of the command-minus-position error per frequency band, with exceedance counters.
 
-Idea and source: Boeing US 2009/0048689 A1 and US 9,213,323 (see /work/shared/reference/ANCHORS.md):
+Idea and source: Boeing US 2009/0048689 A1 and US 9,213,323 (see docs/references.md#industry-anchors):
 the amplitude of the command-minus-position error is checked against an amplitude limit per frequency
 band, with exceedance counters, because sustained surface oscillation spends fatigue life. Here the
 bands and limits come from this model's damage map (docs/damage_map.md): damaging OMFs sit in

@@ -4,7 +4,7 @@ Idea and source: the force fight between active-active actuators on one surface 
 fatigue budget (Constantino, ITA 2010, 4.3; docs/damage_map.md); flight-control monitors that declare a
 failure only after the symptom persists for a confirmation time follow Goupil (Control Engineering
 Practice 2010/2011) and the exceedance counters of Boeing US 2009/0048689 A1 / US 9,213,323 (see
-/work/shared/reference/ANCHORS.md). Healthy lanes share the hinge moment (the two forces
+docs/references.md#industry-anchors). Healthy lanes share the hinge moment (the two forces
 Ap dP_1 and Ap dP_2 are alike: the sum is large, the difference small); an oscillating lane fights
 the healthy one (the sum small, the difference large).
 

@@ -1,8 +1,7 @@
 """Fusion monitor: the amplitude of the *oscillating* force fight, a residual oscillation counter and
 a cross-lane vote of three per-lane symptoms, with persistence rules that guard the healthy lane.
 
-Ideas and sources (/work/shared/reference/ANCHORS.md; the thesis is /work/shared/reference/
-000_dc6b2d1579bb551b.txt):
+Ideas and sources (docs/references.md#industry-anchors; the thesis: docs/references.md#the-source):
 
 * Constantino (ITA 2010) 1.2: two active actuators are never perfectly aligned, so a healthy pair
   always fights and the structure is designed for that predicted level; an OMF is a failure that

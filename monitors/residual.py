@@ -2,12 +2,12 @@
 
 Idea and source: Goupil, "Oscillatory failure case detection in the A380 electrical flight control
 system by analytical redundancy", Control Engineering Practice 18 (2010) and its 2011 follow-up;
-Lavigne, Zolghadri, Goupil, Simon, IJCAS 2011 (see /work/shared/reference/ANCHORS.md, "How industry
-detects oscillatory failures"). An on-board simplified actuator model, driven only by what the
-computer knows (the servo current it commands and the measured chamber pressure difference), estimates
-each ram's position; the residual = LVDT - estimate is band-pass filtered and fed to an oscillation
-counter: ``n_crossings`` successive *alternating* crossings of +-``threshold_in`` with less than
-``window_s`` between consecutive crossings declare an OMF on that lane. The lane whose residual
+Lavigne, Zolghadri, Goupil, Simon, IJCAS 2011 (see docs/references.md#industry-anchors). An on-board
+simplified actuator model, driven only by what the computer knows (the servo current it commands and
+the measured chamber pressure difference), estimates each ram's position; the residual = LVDT -
+estimate is band-pass filtered and fed to an oscillation counter: ``n_crossings`` successive
+*alternating* crossings of +-``threshold_in`` with less than ``window_s`` between consecutive
+crossings declare an OMF on that lane. The lane whose residual
 oscillates is the one passivated (isolation comes for free: each lane has its own model).
 
 The model (identified on healthy ``dev`` flights, ``monitors/tune.py``): an ideal-orifice servo valve
@@ -17,8 +17,8 @@ driving the ram,
 
 with Kv = 0.55 in/s/mA, an overlap dead band i_db = 0.2 mA and a 6-frame (12 ms) delay (servo
 amplifier, EHSV and LVDT lags lumped); least squares on the LVDT velocity of six healthy flights
-(/tmp identification, the numbers are in docs/monitors.md) leaves 0.6 % of its variance (2 % without
-the dead band). A slow
+(a one-off identification, the numbers are in docs/monitors.md) leaves 0.6 % of its variance
+(2 % without the dead band). A slow
 second-order correction (a PI observer: ``e = lvdt - x_est``, ``x_est += Ts (Kv u + b) + 1.4 w Ts e``,
 ``b += w^2 Ts e`` with w = ``correction_rad_s``) keeps the model error from accumulating and absorbs
 the steady current the loop holds against leakage and load (the valve's null offset): the residual is

@@ -5,7 +5,7 @@ against a limit per frequency (Boeing US 2009/0048689 A1, US 9,213,323), compute
 software computes single DFT bins cheaply: the Goertzel / recursive sliding DFT (one complex
 accumulator per bin; Goertzel, Amer. Math. Monthly 1958), and confirmed over a persistence time as in
 Goupil's oscillation counter (Control Engineering Practice 2010/2011); see
-/work/shared/reference/ANCHORS.md.
+docs/references.md#industry-anchors.
 
 Signals, per lane: the pressure difference's share of the force fight, (dP_k - dP_other) / 2 (psi:
 the common hinge-moment load cancels, so manoeuvres and gusts do not count), and the LVDT residual of

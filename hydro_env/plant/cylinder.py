@@ -5,7 +5,7 @@ Chambers: compressibility beta/V(xp), internal leakage P1 <-> P2 and external le
 Piston: Mp*xp'' = Ap*(P1-P2) - Bp*xp' - F_friction - FL + F_stop. The K_p*x_p term of eq 3.26 is
 the actuator's structural stiffness Ka, taken in series with the lug (surface.py, docs).
 Friction (Ffric, Coulomb) is smoothed: F = Ffric * clamp(v / v_s, -1, 1), a viscous band of
-half-width v_s around zero velocity, which does not chatter at a fixed step (MODEL_NOTES).
+half-width v_s around zero velocity, which does not chatter at a fixed step (docs/references.md#friction).
 End stops: penalty spring Kst beyond Xpmax / Xpmin with a contact damper (Hopsan style).
 """
 from numba import njit

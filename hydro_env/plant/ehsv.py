@@ -12,8 +12,8 @@ Eq 3.15 is realised with states (xv, v = xv', a = v'):  v'' = whp^2*((Kqp/Av)*xf
 Second stage (eq 3.16-3.19, Fig 3-24..3-28): four lands, rectangular slots of width Xwidth and
 opening clamp(|xv| - Xov, 0, Xlength), each with an always-open leakage orifice, plus path 5
 (Ps -> Pt) always open. xv > 0 opens Ps->P1 (QL1) and P2->Pt (QL2); xv < 0 opens P1->Pt (QL3)
-and Ps->P2 (QL4). Eq 3.18/3.19 as printed do not conserve mass; per MODEL_NOTES we use
-Qs = QL1 + QL4 + QL5 and Qt = QL2 + QL3 + QL5.
+and Ps->P2 (QL4). Eq 3.18/3.19 as printed do not conserve mass; we use
+Qs = QL1 + QL4 + QL5 and Qt = QL2 + QL3 + QL5 (docs/references.md#ehsv-mass-balance).
 """
 import math
 
@@ -24,7 +24,10 @@ from .simd import select
 
 
 def torque_motor_gain_inlb_per_ma(armature_radius_in, air_gap_in, coil_turns, magnet_flux_maxwell):
-    """Kt = 4.43e-8 * 4 * (a/g) * Nc * phi (Load_Parameters.m), read as in.lbf per mA (MODEL_NOTES)."""
+    """Kt = 4.43e-8 * 4 * (a/g) * Nc * phi (Load_Parameters.m), read as in.lbf per mA.
+
+    The script labels it in.lb per amp; per amp the spool would not leave its overlap
+    (docs/references.md#units)."""
     return 4.43e-8 * 4.0 * (armature_radius_in / air_gap_in) * coil_turns * magnet_flux_maxwell
 
 

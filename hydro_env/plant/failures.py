@@ -2,7 +2,8 @@
 
 OMF sources (4.3: "the electrical failure at the exit of the electronic system, the mechanical
 rupture of the feedback spring inside the servovalve and a failure of the piston ram lvdt"), with
-industry's "solid" (signal replaced) and "liquid" (oscillation added) classes (ANCHORS.md):
+industry's "solid" (signal replaced) and "liquid" (oscillation added) classes
+(docs/references.md#industry-anchors):
 
 * ``ELECTRICAL_SOLID``: the servo current is replaced by sat(A * wave(f), +-Imax) (4.3.1, Fig 4-16:
   the Hardware_out block's output replaced; A = 100 mA through the 8 mA limit is a square wave).
