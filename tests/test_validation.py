@@ -1,8 +1,14 @@
-"""One test per validation row (shared/reference/VALIDATION.md): the calibrated model in its band.
+"""One test per validation row (docs/references.md#validation-contract): the calibrated model in its band.
 
 Rows the model cannot reach stay failing, with their reason in docs/validation.md and in
 ``evaluate.validate.KNOWN_MISSES``: their tests are strict xfails, so a row that starts to pass
 (or a new row that fails) turns the suite red. No band is widened here.
+
+The table lives in ``evaluate.validate.ROWS``. ``test_rows_are_the_contract`` cross-checks it against
+the external contract the rows were copied from, the project's validation notes
+(``shared/reference/VALIDATION.md`` in the directory that holds this checkout), when that file exists, and skips
+otherwise: a clone of the repository alone has the rows and their sources in docs/references.md.
+This is the one file allowed to name that path (tests/test_references.py).
 """
 import json
 import math
@@ -49,7 +55,7 @@ def test_record_format(records, tmp_path):
 
 
 def test_rows_are_the_contract():
-    """ids, units, published values and bands exactly as in VALIDATION.md."""
+    """ids, published values and bands exactly as in the external VALIDATION.md (skipped without it)."""
     if not os.path.exists(VALIDATION_MD):
         pytest.skip("shared/reference/VALIDATION.md not beside the checkout")
     table = {}
