@@ -52,6 +52,8 @@ def test_cited_anchors_exist():
     anchors = set(re.findall(r'<a id="([A-Za-z0-9_-]+)"></a>', page))
     missing = []
     for path in FILES:
+        if path == "tests/test_references.py":  # this file names the pattern, not an anchor
+            continue
         text = open(os.path.join(ROOT, path), encoding="utf-8").read()
         missing += [(path, a) for a in CITE.findall(text) if a not in anchors]
     assert not missing, f"citations of anchors that docs/references.md does not define: {missing}"
