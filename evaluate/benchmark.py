@@ -119,15 +119,17 @@ def monitor_class(spec: str):
 def check_monitor_spec(spec: str) -> str:
     """``spec`` if it is well formed, without importing any ``module:Class`` or loading any
     ``policy:FILE`` (a plan / dry run must not run foreign code): a built-in name, ``keep``, a
-    ``module:Class`` of Python identifiers, or ``policy:FILE`` of an existing file."""
+    ``module:Class`` of Python identifiers, or ``policy:FILE`` of an existing file or detector folder."""
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"a monitor spec must be a non-empty string, got {spec!r}")
     if spec == "keep":
         return spec
     if spec.startswith("policy:"):
         path = spec[len("policy:"):]
-        if not os.path.isfile(path):
-            raise ValueError(f"monitor {spec!r}: policy file {path!r} does not exist")
+        from monitors.learned import is_detector  # a look at file names only: nothing is loaded
+        if not (os.path.isfile(path) or is_detector(path)):
+            raise ValueError(f"monitor {spec!r}: {path!r} does not exist as a policy file or a learned "
+                             f"detector folder")
         return spec
     if ":" in spec:
         mod, _, cls = spec.partition(":")

@@ -22,7 +22,7 @@ spring_manoeuvre   feedback-spring ruptures during steps and doublets of the rat
 
 The first four families are 75 % healthy flights (false passivations are measured on them), the
 last three are OMF flights only. Onsets fall uniformly in 10-60 % of the flight, so with the
-short segments most of them land inside a manoeuvre. ``stress`` (1,700 flights: 1,050 healthy)
+short segments most of them land inside a manoeuvre. ``stress`` (1,700 flights: 1,078 healthy)
 is for reporting only; ``stress_dev`` (the same families, other seeds, half the size) is what
 decision rules may be tuned on.
 """

@@ -35,6 +35,7 @@ import numpy as np
 from .base import COMMAND, CURRENT, DELTA_P, LVDT, frames
 
 N_CHANNELS = 13
+FRAMES_PER_STEP = 10  # the default env's window and decision period (frames of 2 ms)
 CLIP = 20.0
 CHANNEL_NAMES = ("lvdt_1", "lvdt_2", "lvdt_1_detrended", "lvdt_2_detrended", "delta_p_1", "delta_p_2",
                  "current_1", "current_2", "command", "command_detrended", "lvdt_difference",
@@ -207,11 +208,15 @@ class LearnedMonitor:
     def reset(self, seed: int | None = None) -> None:
         self._hist = None
         self._state, self._acted = RuleState(self.rule), False
+        self._first = True
         self.last_probabilities = np.array([1.0, 0.0, 0.0])
 
     def push(self, obs: np.ndarray) -> np.ndarray:
         """Append the observation's frames to the history; the current (window_frames, 9) window."""
         f = frames(obs)
+        if f.shape[0] != FRAMES_PER_STEP:
+            raise ValueError(f"LearnedMonitor: an observation of {f.shape[0]} frames; it needs the default env's "
+                             f"{FRAMES_PER_STEP}-frame window with a decision every {FRAMES_PER_STEP} frames")
         if self._hist is None:  # the env starts its window filled with the first frame: so does the monitor
             self._hist = np.repeat(f[:1], self.window_frames, axis=0)
             self._seen = f.copy()
@@ -229,7 +234,11 @@ class LearnedMonitor:
     def act(self, obs: np.ndarray) -> int:
         if self._acted:
             return 0
-        lane = self._state.update(self.probabilities(obs))
+        p = self.probabilities(obs)
+        if self._first:  # the reset observation (the first frame repeated): only fills the history, as
+            self._first = False  # the offline replay, which starts at the first step's window, assumes
+            return 0
+        lane = self._state.update(p)
         self._acted = lane != 0  # latched: the monitor keeps from now on
         return lane
 

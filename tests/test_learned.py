@@ -97,31 +97,40 @@ def test_decision_rule_and_monitor_act_agree(tmp_path, net_and_weights):
 def test_labels_follow_the_onset(flights):
     _sc, fl = flights
     end, y = D.step_labels(fl)
+    n_act = D.decision_steps(fl)
+    assert (y[np.arange(len(fl)), n_act] == -1).all()  # the end's observation is never acted on: no label
     for f in range(len(fl)):
+        assert (y[f, n_act[f]:] == -1).all() and (y[f, :n_act[f]] >= 0).all()
+        y_f = y[f, :n_act[f]]
+        end_f = end[f, :n_act[f]]
         if fl.lane[f] == 0:
-            assert (y[f] == 0).all()
+            assert (y_f == 0).all()
         else:
-            t = end[f] * D.FRAME_S
-            assert (y[f][t >= fl.onset_s[f] + D.FRAME_S] == fl.lane[f]).all()
-            assert (y[f][t < fl.onset_s[f]] == 0).all()
-            assert (y[f] > 0).any() and (y[f] == 0).any()
+            t = end_f * D.FRAME_S
+            assert (y_f[t >= fl.onset_s[f] + D.FRAME_S] == fl.lane[f]).all()
+            assert (y_f[t < fl.onset_s[f]] == 0).all()
+            assert (y_f > 0).any() and (y_f == 0).any()
 
 
 def test_teacher_labels_latch_the_teachers_decision(flights):
     from train.supervised import teacher_labels
     sc, fl = flights
-    assert (teacher_labels(fl, "keep") == 0).all()
+    keep = teacher_labels(fl, "keep")
+    assert (keep[keep >= 0] == 0).all() and (keep == -1).any()
     lab = teacher_labels(fl, "fusion")
     # the teacher flown in the env acts at the step where its labels turn on, on the same lane
     from evaluate.benchmark import fly
+    n_act = D.decision_steps(fl)
+    assert (lab[np.arange(len(fl)), n_act] == -1).all()
     for f in range(len(fl)):
         o = fly(make_monitor("fusion"), sc[f])
         lanes = [ln for ln in (1, 2) if o[f"passivated_{ln}"]]
+        lab_f = lab[f, :n_act[f]]
         if not lanes:
-            assert (lab[f] == 0).all()
+            assert (lab_f == 0).all()
         else:
-            k = int(np.argmax(lab[f] > 0))
-            assert lab[f, k] == lanes[0] and (lab[f, k:] == lanes[0]).all() and (lab[f, :k] == 0).all()
+            k = int(np.argmax(lab_f > 0))
+            assert lab_f[k] == lanes[0] and (lab_f[k:] == lanes[0]).all() and (lab_f[:k] == 0).all()
             if o["detected"]:  # label k is the window ending at frame 1 + 10 (k + 1), latched then
                 assert math.isclose(o["detection_time_s"], (11 + 10 * k) * D.FRAME_S)
     assert (lab > 0).any()  # fusion acts on some of these flights: the comparison above was exercised
@@ -206,3 +215,52 @@ def test_shipped_detector_card_and_rule():
     chosen = card["rule_on_tuning_suites"]
     assert chosen["false"] == chosen["wrong"] == chosen["early"] == 0
     assert any(os.path.samefile(p, root) for p in shipped_detectors())
+
+
+def test_monitor_acts_when_the_replay_says(tmp_path, flights, net_and_weights):
+    """The monitor flown in the env passivates at the time the offline replay of its own probability
+    sequence gives ((11 + 10 k) frames for trace step k), on that lane, and it counts as detected."""
+    from evaluate.benchmark import fly
+    sc, fl = flights
+    net, arch, _w = net_and_weights
+    f = int(np.flatnonzero(fl.lane > 0)[0])
+    D.write_detector(str(tmp_path / "det"), net.export(), arch, DecisionRule(0.9, 3), {"name": "det"})
+    m = LearnedMonitor(str(tmp_path / "det"))
+    end, y = D.step_labels(fl)
+    k0 = int(np.argmax(y[f] > 0))  # the first step labelled with the failed lane
+    seq = np.tile([1.0, 0.0, 0.0], (y.shape[1] + 1, 1))
+    seq[1 + k0:, :] = [0.0, 0.0, 0.0]
+    seq[1 + k0:, fl.lane[f]] = 1.0  # seq[0] is the reset observation's
+    calls = iter(seq)
+    m.probabilities = lambda obs: (m.push(obs), next(calls))[1]
+    k, lane = D.first_action(seq[1:], m.rule)
+    assert (k, lane) == (k0 + 2, fl.lane[f])
+    o = fly(m, sc[f])
+    assert o["detected"] and not o["early_passivation"] and not o["wrong_lane"]
+    assert o["detection_time_s"] == pytest.approx(end[f, k] * D.FRAME_S)
+    # a rule that acts on the first labelled step is latched after the onset: detected, not early
+    assert end[f, k0] * D.FRAME_S >= fl.onset_s[f]
+
+
+def test_replay_and_selection_edges():
+    """The replay stops at the flight's last actionable step and at a spent budget; a table with no
+    clean rule picks the fewest bad passivations; persistence 1 needs the lower threshold clean."""
+    fl = D.Flights(np.zeros((1, 51, 9), np.float32), np.array([51]), np.array([1]), np.array([1]),
+                   np.array([0.0]), np.array([1.0]), np.array([1.0]), np.zeros((1, 6)), np.array([False]),
+                   np.array([0]), np.array(["x"]))
+    tr = np.zeros((1, 5, 3), np.float32)
+    tr[0, :, 0] = 1.0
+    tr[0, 4] = [0.0, 1.0, 0.0]  # only the last step (the end's observation) says lane 1
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 0
+    tr[0, 3] = [0.0, 1.0, 0.0]
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 1
+    fl.budget[0, 2:] = 1.5  # spent after step 1: the env has ended the flight before step 3
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 0
+    row = dict(early=0, damaging=0, damaging_caught=0, omf=1, omf_caught=1, healthy=0, latency_periods_median=1.0)
+    table = [dict(row, threshold=0.9, persistence=1, false=2, wrong=0), dict(row, threshold=0.99, persistence=1,
+                                                                             false=1, wrong=0)]
+    assert D.select_rule(table) == DecisionRule(0.99, 1)  # none clean: the fewest false passivations
+    table = [dict(row, threshold=0.9, persistence=1, false=1, wrong=0, omf_caught=5),
+             dict(row, threshold=0.99, persistence=1, false=0, wrong=0, omf_caught=4),
+             dict(row, threshold=0.999, persistence=1, false=0, wrong=0, omf_caught=3)]
+    assert D.select_rule(table) == DecisionRule(0.999, 1)  # 0.99 alone is clean but its looser neighbour is not

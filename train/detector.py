@@ -107,10 +107,23 @@ def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, 
         fr[:, 0] = _as_seen(batch.history[:, -1])
         budget = np.zeros((n, steps + 1))
         zeros = np.zeros(n, dtype=np.int64)
+        diverged_at = np.full(n, -1, dtype=np.int64)  # first step whose frames are not a valid flight's
         for k in range(steps):
             batch.step(zeros)
             fr[:, 1 + k * DECISION_FRAMES:1 + (k + 1) * DECISION_FRAMES] = _as_seen(batch.feats)
             budget[:, k + 1] = batch.damage_now.max(axis=1) / batch.budget
+            new = (batch.diverged_state >= 0) & (diverged_at < 0)
+            diverged_at[new] = k
+        if (diverged_at >= 0).any():  # never trained on: a flight that diverged is dropped, and said so
+            bad = np.flatnonzero(diverged_at >= 0)
+            print(f"  fly_keep: {bad.size} of {n} flights diverged (seeds "
+                  f"{[chunk[i].seed for i in bad][:5]}); dropped", flush=True)
+            keep = np.flatnonzero(diverged_at < 0)
+            fr, budget, n_frames = fr[keep], budget[keep], n_frames[keep]
+            chunk = [chunk[i] for i in keep]
+            n = len(chunk)
+            if n == 0:
+                continue
         omf = [sc.omf for sc in chunk]
         parts.append(Flights(
             fr, np.minimum(n_frames, fr.shape[1]), np.array([0 if o is None else int(o["lane"]) for o in omf]),
@@ -146,14 +159,22 @@ def collect_training_flights(scale: float = 1.0, seed_name: str = "train", log=p
 
 
 def step_labels(fl: Flights) -> tuple[np.ndarray, np.ndarray]:
-    """(F, steps) window end frame of each decision step and its class label (0 keep, else the lane):
-    the OMF is active when the passivation that step would command is taken (time >= onset)."""
+    """(F, steps) window end frame of each decision step and its class label (0 keep, else the lane;
+    -1 unused): the OMF is active when the passivation that step would command is latched at a time
+    >= onset + 1 frame (so it counts as detected, never early)."""
     steps = fl.budget.shape[1] - 1
     end = 1 + DECISION_FRAMES * np.arange(1, steps + 1)  # frames seen after step k (exclusive end)
     t_act = end * FRAME_S  # the time at which an action chosen on this window is latched
     active = t_act[None, :] >= fl.onset_s[:, None] + FRAME_S
     y = np.where(active, fl.lane[:, None], 0)
+    y[decision_steps(fl)[:, None] <= np.arange(steps)[None, :]] = -1  # past a flight's own end: unused
     return np.broadcast_to(end, y.shape), y
+
+
+def decision_steps(fl: Flights) -> np.ndarray:
+    """(F,) decision steps a monitor acts on in each flight: the env ends a flight of n frames after
+    ceil((n - 1) / 10) steps, and the observation that comes with the end is never acted on."""
+    return np.ceil((fl.n_frames - 1) / DECISION_FRAMES).astype(np.int64) - 1
 
 
 def windows(fl: Flights, idx_f: np.ndarray, end: np.ndarray, window_frames: int) -> np.ndarray:
@@ -234,14 +255,15 @@ class TrainConfig:
 
 
 def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None = None,
-                  log=print) -> tuple[object, dict, list[dict]]:
+                  log=print, start: tuple | None = None) -> tuple[object, dict, list[dict]]:
     """Cross-entropy on (window, label) pairs drawn uniformly over flights and decision steps, each
-    batch half lane-mirrored. ``labels`` (F, steps) is the class per decision step (-1: not used)."""
+    batch half lane-mirrored. ``labels`` (F, steps) is the class per decision step (-1: not used).
+    ``start`` = (net, arch) continues training that network instead of a new one."""
     import torch
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
     rng = np.random.default_rng(cfg.seed)
-    net, arch = build_network(cfg.window_frames)
+    net, arch = start if start is not None else build_network(cfg.window_frames)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
     steps = labels.shape[1]
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
@@ -262,6 +284,8 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
         pick = valid[rng.integers(0, len(valid), cfg.batch_size)]
         f, s = pick[:, 0], pick[:, 1]
         x = input_channels(windows(fl, f, ends[s], cfg.window_frames))
+        if not np.isfinite(x).all():
+            raise ValueError("train_network: a training window holds a non-finite value (a diverged flight?)")
         y = labels[f, s].copy()
         m = rng.random(cfg.batch_size) < (0.5 if cfg.mirror_augment else 0.0)
         x[m] = mirror_channels(x[m])
@@ -281,6 +305,8 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
                 row.update(validation_metrics(net, arch, *val))
             curve.append(row)
             log("  " + "  ".join(f"{k} {v}" for k, v in row.items()))
+    if u and (not curve or curve[-1]["update"] != u):  # the last update, whatever the logging cadence
+        curve.append({"update": u, "wall_s": round(time.perf_counter() - t0, 1), "loss": round(running, 5)})
     return net, arch, curve
 
 
@@ -324,8 +350,11 @@ def replay(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> dict:
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
     out = {"false": 0, "early": 0, "wrong": 0, "damaging": int(fl.damaging.sum()), "damaging_caught": 0,
            "omf": int((fl.lane > 0).sum()), "omf_caught": 0, "latency_periods": [], "healthy": int((fl.lane == 0).sum())}
+    n_act = decision_steps(fl)
     for f in range(len(fl)):
-        k, lane = first_action(traces[f], rule)
+        spent = np.flatnonzero(fl.budget[f, 1:] >= 1.0)  # the env terminates the flight there
+        stop = min(int(n_act[f]), int(spent[0]) + 1 if spent.size else steps)
+        k, lane = first_action(traces[f, :stop], rule)
         if k < 0:
             continue
         t = ends[k] * FRAME_S
@@ -363,10 +392,21 @@ def tune_rule(traces: np.ndarray, fl: Flights, thresholds=None, persistences=(1,
 def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
     """The choice of :func:`tune_rule` from its table (see there)."""
     clean = {(r["threshold"], r["persistence"]) for r in table if r["false"] + r["early"] + r["wrong"] == 0}
-    ok = [r for r in table if (r["threshold"], r["persistence"]) in clean
-          and (r["threshold"], max(1, r["persistence"] - margin_steps)) in clean]
+    ths = {r["threshold"] for r in table}
+    lower = {th: max([t for t in ths if t < th], default=th) for th in ths}  # each threshold's next looser one
+
+    def margin_ok(r):  # the rule one step looser is clean too: one step less persistence, or at
+        th, p = r["threshold"], r["persistence"]  # persistence 1 the next lower threshold
+        return (th, p - margin_steps) in clean if p > margin_steps else (lower[th], p) in clean
+
+    ok = [r for r in table if (r["threshold"], r["persistence"]) in clean and margin_ok(r)]
     if not ok:
-        ok = [r for r in table if (r["threshold"], r["persistence"]) in clean] or table
+        ok = [r for r in table if (r["threshold"], r["persistence"]) in clean]
+    if not ok:  # no clean rule at all: the fewest bad passivations, and the caller is told
+        fewest = min(r["false"] + r["early"] + r["wrong"] for r in table)
+        ok = [r for r in table if r["false"] + r["early"] + r["wrong"] == fewest]
+        print(f"  select_rule: no rule is free of false / early / wrong-lane passivations on the tuning flights; "
+              f"the best has {fewest}", flush=True)
 
     def lat(r):
         v = r["latency_periods_median"]

@@ -5,7 +5,8 @@
 2. label every decision step: ``supervised`` from the simulator's truth (the failed lane once the
    OMF is active), ``bc`` from a teacher monitor flown on the same observation stream (its latched
    decision), ``dagger`` as ``bc`` and then rounds in which the learner decides and the teacher
-   labels the steps the learner actually visits (up to and a little beyond its own passivation);
+   labels the steps the learner visits (up to and a little beyond its own passivation), the network
+   trained on from where the previous round left it;
 3. train the temporal CNN (lane-mirror augmentation) for ``--minutes``;
 4. replay the numpy detector on keep-flights of ``dev`` and ``stress_dev`` (never ``test``,
    ``large`` or ``stress``) and choose the decision rule there (``train.detector.tune_rule``);
@@ -27,8 +28,9 @@ LEARNED_ALGOS = ("supervised", "bc", "dagger")
 
 
 def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
-    """(F, steps) labels from a teacher monitor flown on each keep-flight's observation stream:
-    0 before its first passivation, the lane it passivates from then on."""
+    """(F, steps) labels from a teacher monitor flown on each keep-flight's observation stream
+    (rebuilt from the recorded frames: equal to the env's to within 1 ulp of float32): 0 before its
+    first passivation, the lane it passivates from then on."""
     from evaluate.benchmark import make_monitor
     from hydro_env.env_core import FEATURE_SCALE
     steps = fl.budget.shape[1] - 1
@@ -48,6 +50,7 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
             if a:
                 labels[f, k:] = a
                 break
+    labels[D.decision_steps(fl)[:, None] <= np.arange(steps)[None, :]] = -1  # past a flight's end: unused
     return labels
 
 
@@ -69,6 +72,10 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     if not (isinstance(window_frames, int) and w_min <= window_frames <= 5000):
         raise ValueError(f"--window-frames must be an integer in [{w_min}, 5000] (computer frames of 2 ms), "
                          f"got {window_frames!r}")
+    if not (isinstance(dagger_rounds, int) and 0 <= dagger_rounds <= 20):
+        raise ValueError(f"--dagger-rounds must be an integer in [0, 20], got {dagger_rounds!r}")
+    if not (isinstance(tune_scale, (int, float)) and 0 < tune_scale <= 1):
+        raise ValueError(f"tune_scale must be a number in (0, 1], got {tune_scale!r}")
     if os.path.exists(os.path.join(out, "detector.json")):
         raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
     os.makedirs(out, exist_ok=True)
@@ -95,8 +102,6 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     from evaluate.benchmark import suite_scenarios
     from evaluate.stress import stress_scenarios
     log("[2/4] tuning flights: dev + stress_dev keep-flights")
-    if not (isinstance(tune_scale, (int, float)) and 0 < tune_scale <= 1):
-        raise ValueError(f"tune_scale must be a number in (0, 1], got {tune_scale!r}")
     sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
     n_dev = max(1, int(round(200 * tune_scale)))
     tune_fl = D.Flights.concat([
@@ -124,8 +129,9 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                 k, _lane = D.first_action(traces[f], rule)
                 stop = labels.shape[1] if k < 0 else min(labels.shape[1], k + 25)
                 visited[f, :stop] = labels[f, :stop]
-            log(f"  dagger round {r + 1}: {int((visited >= 0).sum())} visited steps relabelled by the teacher")
-            net, arch, more = D.train_network(train_fl, visited, cfg, log=log)
+            log(f"  dagger round {r + 1}: training on the {int((visited >= 0).sum())} steps the learner visits "
+                f"(teacher labels)")
+            net, arch, more = D.train_network(train_fl, visited, cfg, log=log, start=(net, arch))
             curve.extend(more)
     from monitors.learned import CNNWeights
     weights_arrays = net.export()
