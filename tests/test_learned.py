@@ -202,11 +202,12 @@ def test_training_command_refuses_bad_input(tmp_path):
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
-def test_shipped_detector_card_and_rule():
-    """The shipped detector loads without torch's help, its rule is the one its tuning table selects
+@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125"])
+def test_shipped_detector_card_and_rule(name):
+    """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (dev + stress_dev only), and the main job scores it."""
     from evaluate.__main__ import shipped_detectors
-    root = os.path.join(os.path.dirname(__file__), "..", "policies", "cnn_omf")
+    root = os.path.join(os.path.dirname(__file__), "..", "policies", name)
     m = LearnedMonitor(root)
     card = m.card
     assert card["data"]["tuning_suites"] == ["dev", "stress_dev"]
