@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -241,7 +241,3 @@ class LearnedMonitor:
         lane = self._state.update(p)
         self._acted = lane != 0  # latched: the monitor keeps from now on
         return lane
-
-
-def rule_dict(rule: DecisionRule) -> dict:
-    return asdict(rule)

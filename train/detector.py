@@ -16,7 +16,6 @@ channels and classes 1 and 2.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import time
@@ -24,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evaluate.outputs import atomic_write_json
 from hydro_env.env import OBS_LIMIT
 from hydro_env.env_core import FEATURE_SCALE, PlantBatch, RewardConfig
 from hydro_env.params import parameter_set
@@ -418,29 +418,11 @@ def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
 
 # ------------------------------------------------------------------ the whole recipe
 def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, card: dict) -> None:
-    """detector.npz (float arrays only) and detector.json (architecture, rule, card), atomically."""
+    """detector.npz (float arrays only) and detector.json (architecture, rule, card; strict JSON), atomically."""
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, "detector.tmp.npz")
     np.savez(tmp, **weights)
     os.replace(tmp, os.path.join(folder, "detector.npz"))
     doc = {"format": "hydro-omf learned detector 1", "architecture": arch,
            "decision_rule": dataclasses.asdict(rule), **card}
-    tmp = os.path.join(folder, "detector.json.tmp")
-    with open(tmp, "w") as fh:
-        json.dump(strict_json(doc), fh, indent=2, allow_nan=False)
-    os.replace(tmp, os.path.join(folder, "detector.json"))
-
-
-def strict_json(x):
-    """``x`` with every NaN / inf float as None and numpy scalars / arrays as Python values (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: strict_json(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [strict_json(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return strict_json(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+    atomic_write_json(os.path.join(folder, "detector.json"), doc)

@@ -15,14 +15,16 @@
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
 
 import numpy as np
 
+from evaluate.outputs import atomic_write_json
+
 from . import detector as D
+from .trainer import versions
 
 LEARNED_ALGOS = ("supervised", "bc", "dagger")
 
@@ -152,34 +154,12 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         "training": {**{k: v for k, v in vars(cfg).items()}, "updates": curve[-1]["update"] if curve else 0},
         "wall_time_s": {"data": round(t_data, 1), "training": round(t_train, 1),
                         "total": round(time.perf_counter() - t_start, 1)},
-        "rule_on_tuning_suites": chosen, "command": command or [], "versions": _versions(),
+        "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
     }
     D.write_detector(out, weights_arrays, arch, rule, card)
     for name, obj in (("curve.json", curve), ("rule_table.json", table)):
-        with open(os.path.join(out, name + ".tmp"), "w") as fh:
-            json.dump(D.strict_json(obj), fh, indent=1, allow_nan=False)
-        os.replace(os.path.join(out, name + ".tmp"), os.path.join(out, name))
+        atomic_write_json(os.path.join(out, name), obj, indent=1)
     log(f"wrote {out}/ in {time.perf_counter() - t_start:.0f} s")
-    return out
-
-
-def _versions() -> dict:
-    import platform
-    import subprocess
-    out = {"python": platform.python_version()}
-    for mod in ("numpy", "numba", "torch", "gymnasium"):
-        try:
-            out[mod] = __import__(mod).__version__
-        except ImportError:
-            out[mod] = None
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        out["commit"] = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True,
-                                       timeout=10).stdout.strip() or None
-        out["dirty"] = bool(subprocess.run(["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
-                                           capture_output=True, text=True, timeout=10).stdout.strip())
-    except (OSError, subprocess.SubprocessError):
-        out["commit"] = None
     return out
 
 
