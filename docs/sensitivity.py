@@ -1,7 +1,7 @@
 """Sensitivity of the force-fight step rows to the free choices (docs/validation.md). Run: python docs/sensitivity.py"""
 import sys, json
 from hydro_env import PlantParameters, calibrated, thesis_force_fight, thesis_nominal
-from evaluate.validate import run_step, HALF_MAX_HINGE_MOMENT_INLBF as H
+from evaluate.model.validate import run_step, HALF_MAX_HINGE_MOMENT_INLBF as H
 cases = [{}, {"friction_velocity_band_in_s":0.001}, {"friction_velocity_band_in_s":0.02}, {"fluid_inertia_time_constant_s":0.001}, {"fluid_inertia_time_constant_s":0.02},
          {"return_line_volume_in3":5.0}, {"orifice_transition_pressure_psi":5.0}, {"backlash_reading":"half_width"}, {"actuator_stiffness_lbf_per_in":(0.0,0.0)}]
 for c in cases:

@@ -71,25 +71,20 @@ def build_parser():
                     help="ray: upload this checkout's packages to the workers (runtime_env py_modules)")
     cp.add_argument("--dry-run", action="store_true", help="validate the spec and print its size only (imports no "
                     "module:Class, loads no policy file)")
-    tu = sub.add_parser("tune", help="Ray Tune: monitor thresholds or policy hyperparameters, S-N score on dev")
+    tu = sub.add_parser("tune", help="Ray Tune over a monitor's thresholds, S-N score on dev (a policy's "
+                                     "hyperparameters: python -m train tune)")
     tsub = tu.add_subparsers(dest="what")
-    tm = tsub.add_parser("monitor", help="tune a monitor's thresholds (spaces from monitors/tune.py)")
+    tm = tsub.add_parser("monitor", help="tune a monitor's thresholds (spaces from evaluate/benchmark/tuning.py)")
     tm.add_argument("--monitor", required=True, help="built-in monitor name")
     tm.add_argument("--search", default="grid",
-                    help="grid (monitors/tune.py values) | random (log-uniform around them)")
+                    help="grid (evaluate/benchmark/tuning.py values) | random (log-uniform around them)")
     tm.add_argument("--samples", type=int, default=8, help="random search: number of trials")
     tm.add_argument("--n", type=int, default=24, help="dev scenarios per trial (the full dev suite is 200)")
     tm.add_argument("--seed", type=int, default=0, help="random search seed")
-    tp = tsub.add_parser("policy", help="policy hyperparameter search (train.run, then the dev benchmark)")
-    tp.add_argument("--samples", type=int, default=4)
-    tp.add_argument("--n", type=int, default=24, help="dev scenarios to score each trained policy on")
-    tp.add_argument("--timesteps", type=int, default=20_000, help="training timesteps per trial")
-    tp.add_argument("--seed", type=int, default=0)
-    for t in (tm, tp):
-        t.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
-        t.add_argument("--jobs", type=int, default=None, help="CPUs of a local Ray instance (default all cores)")
-        t.add_argument("--out", metavar="DIR", default="results/tune", help="Ray Tune storage and best-config JSON")
-        t.add_argument("--force", action="store_true", help="overwrite an existing best-config JSON in --out")
+    tm.add_argument("--address", default=None, help="Ray cluster: auto | ray://HOST:10001")
+    tm.add_argument("--jobs", type=int, default=None, help="CPUs of a local Ray instance (default all cores)")
+    tm.add_argument("--out", metavar="DIR", default="results/tune", help="Ray Tune storage and best-config JSON")
+    tm.add_argument("--force", action="store_true", help="overwrite an existing best-config JSON in --out")
     sk = sub.add_parser("soak", help="many random flights at the edges (tolerances x4, OMFs at their maxima, "
                                      "random and rule-based actions): NaN / divergence / exception counts")
     sk.add_argument("--n", type=int, default=10_000, help="number of flights (default 10000)")
@@ -156,13 +151,14 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     import os
     import time
 
-    from .benchmark import main as bmmain
-    from .validate import main as vmain
+    from monitors.registry import monitor_specs
+
+    from .benchmark.cli import main as bmmain
+    from .model.validate import main as vmain
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
     # the report folder is regenerated as a whole: its files are overwritten (force)
     vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs, True)
-    from .benchmark import monitor_specs
     specs = ",".join(monitor_specs("all") + [f"policy:{p}" for p in shipped_detectors()])
     bmmain(suite, specs, shipped_policy(), os.path.join(out_dir, "results.json"),
            os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs, force=True)
@@ -197,46 +193,43 @@ def _check_outputs(args) -> None:
 def _run(args):
     _check_outputs(args)
     if args.command == "validate":
-        from .validate import main as vmain
+        from .model.validate import main as vmain
         return vmain(args.json, args.plots, args.jobs, args.force)
     if args.command == "calibrate":
-        from .calibrate import main as cmain
+        from .model.calibrate import main as cmain
         return cmain(args.json, args.jobs, args.force)
     if args.command == "convergence":
-        from .validate import convergence
+        from .model.validate import convergence
         return convergence(args.jobs)
     if args.command == "damage-map":
-        from .damage_map import main as dmain
+        from .model.damage_map import main as dmain
         dmain(args.out, args.json, args.jobs, force=args.force)
         return 0
     if args.command == "benchmark":
-        from .benchmark import main as bmmain
+        from .benchmark.cli import main as bmmain
         return bmmain(args.suite, args.monitors, args.policy, args.json, args.csv, args.plots, args.jobs, args.n,
                       args.backend, args.address, args.force)
     if args.command == "campaign":
-        from .campaign import main as cpmain
-        from .backends import ship_code_runtime_env
+        from .scaleout.campaign import main as cpmain
+        from .scaleout.backends import ship_code_runtime_env
         return cpmain(args.spec, args.out, args.backend, args.jobs, args.address, args.max_shards, args.rebuild,
                       ship_code_runtime_env() if args.ship_code else None, args.dry_run)
     if args.command == "tune":
-        from . import ray_tune
+        from .scaleout import ray_tune
         if args.what == "monitor":
             return ray_tune.main_monitor(args.monitor, args.search, args.samples, args.n, args.seed, args.out,
                                          args.address, args.jobs, args.force)
-        if args.what == "policy":
-            return ray_tune.main_policy(args.samples, args.n, args.timesteps, args.seed, args.out, args.address,
-                                        args.jobs, args.force)
         build_parser().parse_args(["tune", "--help"])
     if args.command == "soak":
-        from .soak import main as smain
+        from .scaleout.soak import main as smain
         return smain(args.n, args.out, args.seed, args.duration_s, args.shard_size, args.backend, args.jobs,
                      args.address, args.max_shards)
     if args.command == "dataset":
-        from .datasets import main as dsmain
+        from .benchmark.datasets import main as dsmain
         return dsmain(args.monitor, args.suite, args.n, args.out, args.format, args.id, args.seed,
                       not args.no_reference, args.force, args.measure)
     if args.command == "bench":
-        from .bench import main as bmain
+        from .speed import main as bmain
         return bmain(args.json, args.seconds, args.force)
     return 2
 

@@ -122,7 +122,7 @@ class ElevatorOMFEnv(gym.Env):
     ``damaging`` is 0 for a healthy flight. For an OMF flight it becomes known when a flight nobody
     passivated spends its budget (1) or reaches its end (0), or from the start when the caller
     passes it: ``reset(options={"scenario": sc, "damaging": True})`` (the dataset recorder flies the
-    "keep" reference first, evaluate/datasets.py).
+    "keep" reference first, evaluate/benchmark/datasets.py).
 
     ## Reset Options
 
@@ -209,6 +209,11 @@ class ElevatorOMFEnv(gym.Env):
         if getattr(self, "_np_random", None) is not None:
             new._np_random = copy.deepcopy(self._np_random)
         return new
+
+    def outcome(self) -> dict:
+        """The flight so far as an outcome record (hydro_env.outcome): detection, early, wrong-lane
+        or false passivation, detection time, budget used, time flown."""
+        return self.batch.outcome(0)
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -17,6 +17,7 @@ from numba import njit
 
 from . import fatigue as F
 from .observe import N_NOISE, observe_batch
+from .outcome import DETECTION, flight_outcome, passivation_verdict
 from .params import PlantParameters
 from .plant import kernel as K
 from .plant import failures as FL
@@ -314,10 +315,10 @@ class PlantBatch:
             t = self.frame[i] * self.frame_s
             self.passivated_at[i, lane] = t
             self.d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] = t
-            if self.omf_lane[i] == lane + 1 and t >= self.omf_onset_s[i]:
+            if passivation_verdict(int(self.omf_lane[i]), self.omf_onset_s[i], lane + 1, t) == DETECTION:
                 if self.detection_time[i] == math.inf:
                     self.detection_time[i] = t
-            else:
+            else:  # the reward's false passivation: a lane that was healthy when passivated
                 false_pass[i] = True
         return false_pass
 
@@ -383,6 +384,17 @@ class PlantBatch:
         out = {k: t(v) for (k, t), v in zip(INFO_KEYS, self._info_table(self._info)[i].tolist())}
         out["scenario_seed"] = int(self.seeds[i])
         return out
+
+    def outcome(self, i: int) -> dict:
+        """Plant i's flight so far as an outcome record (hydro_env.outcome.OUTCOME_FIELDS): what
+        its passivations were (detection, early, wrong lane, false), its budget used, its time."""
+        lane = int(self.omf_lane[i])
+        t_pass = tuple(None if t < 0 else float(t) for t in self.passivated_at[i])  # latched command times
+        kind = None if lane == 0 else OMF_KIND_NAMES[int(self.omf_kind[i])]
+        worst = float(self.damage_now[i].max())
+        return flight_outcome(int(self.seeds[i]), kind, lane, float(self.omf_onset_s[i]),
+                              float(self.omf_frequency_hz[i]), float(self.omf_amplitude[i]), t_pass,
+                              worst / self.budget, float(self.frame[i] * self.frame_s))
 
 
 _DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}

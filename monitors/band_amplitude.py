@@ -30,7 +30,7 @@ DEFAULT_LIMITS = (0.05, 0.01)  # in: error amplitude limits per band
 
 
 class BandAmplitudeMonitor:
-    """Parameters (defaults tuned on ``dev`` flights with ``monitors/tune.py``):
+    """Parameters (defaults tuned on ``dev`` flights with ``evaluate/benchmark/tuning.py``):
 
     * ``bands_hz`` = ((0.2, 10), (45, 65)); ``limits_in`` = (0.05, 0.01): amplitude limit per band (in);
     * ``periods`` = 1.0: RMS window in periods of the band's lower edge (>= 40 ms);

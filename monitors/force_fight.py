@@ -30,7 +30,7 @@ from .residual import PISTON_AREA_IN2, ValveModel, new_blocks
 
 
 class ForceFightMonitor:
-    """Parameters (defaults tuned on ``dev`` flights with ``monitors/tune.py``):
+    """Parameters (defaults tuned on ``dev`` flights with ``evaluate/benchmark/tuning.py``):
 
     * ``threshold_lbf`` = 2000: force-fight level (healthy flights stay below ~1200 lbf: 600 psi);
     * ``ratio`` = 1.5: |F_ff| must also exceed ``ratio`` x |F_sum| (opposing, not sharing, forces);

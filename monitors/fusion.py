@@ -57,7 +57,7 @@ best: the decision may not wait long). The other channels passivate only on a cl
 |score| >= ``isolation_margin``; ``residual``: >= ``vote_threshold``): an unclear vote waits rather
 than risk the healthy lane.
 
-Tuning (``python -m monitors.tune fusion``, 400 public dev flights, replayed): healthy flights reach
+Tuning (``python -m evaluate.benchmark.tuning fusion``, 400 public dev flights, replayed): healthy flights reach
 a fight amplitude of 1069 lbf, hold a raw fight of 2440 lbf for 0.1 s and |score| 0.60 for 0.3 s at
 most; damaging spring ruptures and solid failures reach >= 2887 lbf of fight amplitude before their
 budget is spent (three damaging mid-frequency current failures reach only 1562-2432 lbf: the vote
@@ -103,7 +103,7 @@ class _Amplitude:
 
 
 class FusionMonitor:
-    """Parameters (defaults tuned on ``dev`` flights with ``monitors/tune.py``):
+    """Parameters (defaults tuned on ``dev`` flights with ``evaluate/benchmark/tuning.py``):
 
     * ``fight_threshold_lbf`` = 2000: amplitude of the high-passed force fight (healthy dev flights
       <= 1069 lbf, damaging OMFs mostly >= 2900 lbf before their budget is spent); ``fight_highpass_hz`` = 1.0,

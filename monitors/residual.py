@@ -10,7 +10,7 @@ estimate is band-pass filtered and fed to an oscillation counter: ``n_crossings`
 crossings declare an OMF on that lane. The lane whose residual
 oscillates is the one passivated (isolation comes for free: each lane has its own model).
 
-The model (identified on healthy ``dev`` flights, ``monitors/tune.py``): an ideal-orifice servo valve
+The model (identified on healthy ``dev`` flights, ``evaluate/benchmark/tuning.py``): an ideal-orifice servo valve
 driving the ram,
 
     xdot_est(t) = Kv * sign(i) max(0, |i| - i_db) * sqrt(max(0, 1 - sign(i) dP / dP_max)),  i = i(t - delay)
@@ -189,7 +189,7 @@ def new_blocks(obs: np.ndarray, decision_frames: int | None) -> np.ndarray:
 class ResidualMonitor:
     """Model-based residual + oscillation counter per lane, plus a current/pressure consistency check.
 
-    Parameters (defaults tuned on ``dev`` flights with ``monitors/tune.py``):
+    Parameters (defaults tuned on ``dev`` flights with ``evaluate/benchmark/tuning.py``):
 
     * ``threshold_in`` = 0.1: residual level (in) a crossing must pass;
     * ``n_crossings`` = 3: alternating crossings that declare an OMF;

@@ -26,7 +26,7 @@ from .residual import ValveModel, new_blocks
 
 
 class SpectralMonitor:
-    """Parameters (defaults tuned on ``dev`` flights with ``monitors/tune.py``):
+    """Parameters (defaults tuned on ``dev`` flights with ``evaluate/benchmark/tuning.py``):
 
     * ``n_bins`` = 30 log-spaced bins over ``f_range_hz`` = (0.2, 100) Hz;
     * ``periods`` = 3.0 periods per bin window, clipped to ``tau_range_s`` = (0.03, 1.5) s;

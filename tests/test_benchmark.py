@@ -5,7 +5,10 @@ import sys
 
 import pytest
 
-from evaluate import benchmark as B
+from evaluate.benchmark import flights as FL
+from evaluate.benchmark import scoring as SC
+from evaluate.benchmark import suites as B
+from monitors import registry as R
 
 
 def _o(**kw):
@@ -28,7 +31,7 @@ def test_metrics_on_hand_built_outcomes():
         _o(seed=4, kind="lvdt_liquid", lane=1, onset_s=1.0, frequency_hz=50.0, detected=True,
            detection_time_s=1.1, passivated_1=True, passivated_2=True, wrong_lane=True, budget_used=0.01),
     ]
-    m = B.metrics(outs)
+    m = SC.leaderboard_row(outs)
     assert (m["damaging_detected"], m["damaging_total"]) == (1, 2)
     assert (m["omf_detected"], m["omf_total"]) == (2, 3)
     assert (m["false_passivations"], m["healthy_flights"]) == (1, 2)
@@ -57,7 +60,7 @@ def test_suites_are_fixed():
 
 
 def test_large_and_stress_suites_are_fixed_and_held_out():
-    from evaluate.stress import STRESS_FAMILIES, family_of
+    from evaluate.benchmark.stress import STRESS_FAMILIES, family_of
     large = B.suite_scenarios("large")
     stress = B.suite_scenarios("stress")
     stress_dev = B.suite_scenarios("stress_dev")
@@ -79,15 +82,15 @@ def test_large_and_stress_suites_are_fixed_and_held_out():
 
 def test_bad_monitor_names():
     with pytest.raises(ValueError, match="unknown monitor"):
-        B.make_monitor("no_such_monitor")
+        R.make_monitor("no_such_monitor")
     with pytest.raises(ValueError, match="cannot load monitor"):
-        B.make_monitor("no_such_module:Thing")
+        R.make_monitor("no_such_module:Thing")
 
 
 def test_keep_reference_marks_damaging_omfs():
     sweep = B.suite_scenarios("sweep")
     pick = [s for s in sweep if s.omf["kind"] == "electrical_solid" and s.omf["frequency_hz"] in (1.0, 30.0)]
-    out = B.run_suite(pick, ["keep"], jobs=1, progress=False)
+    out = FL.fly_suite(pick, ["keep"], jobs=1, progress=False)
     by_f = {o["frequency_hz"]: o for o in out}
     assert by_f[1.0]["damaging"] and not by_f[30.0]["damaging"]  # thesis: 0.3 .. 13 Hz band, not 30 Hz
 
@@ -109,7 +112,9 @@ def test_smoke_benchmark_with_a_user_monitor(tmp_path):
 def test_shared_flight_equals_one_flight_per_monitor():
     """fly_all (one flight shared until a monitor acts, then a fork) gives exactly fly()'s outcomes."""
     from hydro_env.env import ElevatorOMFEnv
-    from evaluate.benchmark import fly, fly_all, make_monitor, suite_scenarios
+    from evaluate.benchmark.flights import fly, fly_all
+    from evaluate.benchmark.suites import suite_scenarios
+    from monitors.registry import make_monitor
     names = ["keep", "force_fight", "residual", "spectral", "band_amplitude"]
     env = ElevatorOMFEnv()
     acted = 0
@@ -138,3 +143,24 @@ def test_fork_steps_like_the_original():
         assert x[1:4] == y[1:4] and x[4]["budget_used"] == y[4]["budget_used"]
     env.step(1)  # stepping the original leaves the branch alone
     assert not branch.batch.passivated_at[0, 0] >= 0
+
+
+# the held-out test leaderboard as published (docs/benchmark.md), pinned: a change to the plant, the
+# scenarios, the monitors or the scoring that moves it turns this red
+PINNED_TEST_ROWS = {
+    "fusion": dict(score=0.939464487484479, damaging_detected=28, damaging_total=28, omf_detected=66,
+                   false_passivations=0, wrong_lane=0, early_passivations=0,
+                   latency_periods_median=1.6584197025223593, budget_used_max=0.5963928760332529),
+    "force_fight": dict(score=0.9056923740011973, damaging_detected=24, damaging_total=28, omf_detected=50,
+                        false_passivations=0, wrong_lane=0, early_passivations=0,
+                        latency_periods_median=1.7644482663000272, budget_used_max=1.0200087832259843),
+}
+
+
+def test_test_leaderboard_is_pinned():
+    scenarios = B.suite_scenarios("test")
+    assert B.suite_hash(scenarios) == "14a7a64ebf877afe"
+    rows = {r["monitor"]: r for r in SC.leaderboard(FL.fly_suite(scenarios, list(PINNED_TEST_ROWS), jobs=2))}
+    for name, pinned in PINNED_TEST_ROWS.items():
+        for k, v in pinned.items():
+            assert rows[name][k] == pytest.approx(v, rel=1e-9, abs=0), (name, k)

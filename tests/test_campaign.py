@@ -7,9 +7,11 @@ import sys
 
 import pytest
 
-from evaluate import backends as BK
-from evaluate import benchmark as B
-from evaluate import campaign as C
+from evaluate.scaleout import backends as BK
+from evaluate.benchmark import flights as FL
+from evaluate.benchmark import scoring as SC
+from evaluate.benchmark import suites as B
+from evaluate.scaleout import campaign as C
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -42,7 +44,7 @@ def reference(tmp_path_factory):
 # ---------------------------------------------------------------------------------------------- spec
 @pytest.mark.parametrize("raw, match", [
     (spec(shards=3), "unknown key 'shards'; allowed keys"),
-    (spec(kind="lattice"), r"campaign.kind = 'lattice' is not allowed; allowed: \['grid', 'monte_carlo'\]"),
+    (spec(kind="lattice"), r"campaign.kind = 'lattice' is not allowed; allowed: \['grid', 'monte_carlo', 'suite'\]"),
     (spec(format="xlsx"), "campaign.format = 'xlsx' is not allowed"),
     (spec(monitors=["no_such_monitor"]), "unknown monitor 'no_such_monitor'"),
     (spec(monitors=[{"name": "residual", "params": {"threshold": 1}}]), "bad params.*allowed params.*threshold_in"),
@@ -82,7 +84,7 @@ def test_unknown_backend_everywhere(tmp_path):
     with pytest.raises(ValueError, match=r"backend = 'slurm' is not allowed; allowed: \['local', 'ray'\]"):
         C.run_campaign(spec(), str(tmp_path), backend="slurm")
     with pytest.raises(ValueError, match="backend = 'slurm'"):
-        B.run_suite(B.suite_scenarios("smoke", 1), ["residual"], backend="slurm")
+        FL.fly_suite(B.suite_scenarios("smoke", 1), ["residual"], backend="slurm")
     with pytest.raises(ValueError, match="applies to backend 'ray' only"):
         BK.get_backend("local", address="auto")
 
@@ -132,7 +134,7 @@ def test_summary_is_the_benchmark_metrics(reference):
     assert len(recs) == 12 * 2 and [r["monitor"] for r in recs[:2]] == ["keep", "force_fight"]
     assert [r["flight"] for r in recs[::2]] == list(range(12))
     for m in ("keep", "force_fight"):
-        want = B.metrics([r for r in recs if r["monitor"] == m])
+        want = SC.leaderboard_row([r for r in recs if r["monitor"] == m])
         got = next(r for r in res["rows"] if r["monitor"] == m and r["group_by"] == "all")
         for k, v in want.items():
             assert got[k] == pytest.approx(v, rel=1e-12, nan_ok=True), k
@@ -172,8 +174,8 @@ def test_partial_campaign_resumes_without_recomputing(tmp_path, reference):
 
 def test_run_suite_order_does_not_depend_on_jobs():
     sc = B.suite_scenarios("smoke", 3)
-    a = B.run_suite(sc, ["force_fight"], jobs=1, progress=False)
-    b = B.run_suite(sc, ["force_fight"], jobs=2, progress=False)
+    a = FL.fly_suite(sc, ["force_fight"], jobs=1, progress=False)
+    b = FL.fly_suite(sc, ["force_fight"], jobs=2, progress=False)
     assert a == b and [r["seed"] for r in a[::2]] == [s.seed for s in sc]
 
 
@@ -211,8 +213,8 @@ def test_ray_backend_gives_the_same_records(tmp_path, reference, local_ray):
     rows = [json.load(open(os.path.join(d, "summary.json")))["rows"] for d in (str(tmp_path), reference[1]["out_dir"])]
     assert rows[0] == rows[1]  # NaN written as null
     sc = B.suite_scenarios("smoke", 3)
-    assert B.run_suite(sc, ["force_fight"], progress=False, backend="ray") == \
-        B.run_suite(sc, ["force_fight"], jobs=2, progress=False)
+    assert FL.fly_suite(sc, ["force_fight"], progress=False, backend="ray") == \
+        FL.fly_suite(sc, ["force_fight"], jobs=2, progress=False)
     # a local pool started from a Ray driver uses a forkserver, and still agrees
     with BK.get_backend("local", jobs=2) as be:
         assert be.map(C.run_shard, [(C.load_spec(spec()), 1)]) == [reference[0][6:12]]
@@ -220,8 +222,8 @@ def test_ray_backend_gives_the_same_records(tmp_path, reference, local_ray):
 
 def test_ray_tune_monitor_threshold_on_dev(tmp_path, local_ray):
     pytest.importorskip("ray.tune")
-    from evaluate import ray_tune
-    from monitors.tune import SWEEPS
+    from evaluate.scaleout import ray_tune
+    from evaluate.benchmark.tuning import SWEEPS
     with pytest.raises(ValueError, match=r"search = 'bayes' is not allowed"):
         ray_tune.tune_monitor("force_fight", search="bayes")
     with pytest.raises(ValueError, match="has no tuning space"):
@@ -232,9 +234,9 @@ def test_ray_tune_monitor_threshold_on_dev(tmp_path, local_ray):
     assert len(out["trials"]) == len(values) and out["best_params"]["threshold_lbf"] in values
     assert out["best_score"] == max(t["score"] for t in out["trials"])
     # a trial's score is the benchmark's on the same dev scenarios (2000 lbf is the default threshold)
-    bench = B.run_suite(B.suite_scenarios("dev", 2), ["force_fight"], jobs=1, progress=False)
+    bench = FL.fly_suite(B.suite_scenarios("dev", 2), ["force_fight"], jobs=1, progress=False)
     trial = next(t for t in out["trials"] if t["params"]["threshold_lbf"] == 2000.0)
-    assert trial["score"] == pytest.approx(B.metrics([o for o in bench if o["monitor"] == "force_fight"])["score"],
+    assert trial["score"] == pytest.approx(SC.leaderboard_row([o for o in bench if o["monitor"] == "force_fight"])["score"],
                                            rel=1e-12)
     assert json.load(open(tmp_path / "best_force_fight.json"))["best_params"] == out["best_params"]
 
@@ -384,3 +386,21 @@ def test_dry_run_imports_no_monitor_and_loads_no_policy(tmp_path, capsys):
         assert "does not exist" in capsys.readouterr().err
     finally:
         sys.path.remove(str(tmp_path))
+
+
+def test_a_benchmark_is_a_campaign_over_a_fixed_suite(tmp_path):
+    """kind: suite flies a benchmark suite's scenarios through the same flights and scoring: the
+    campaign's overall row of each monitor is the benchmark's leaderboard row."""
+    s = C.load_spec({"kind": "suite", "suite": "smoke", "monitors": ["force_fight"], "shard_size": 5})
+    assert C.scenarios(s) == B.suite_scenarios("smoke") and s["n_flights"] == 12
+    res = C.run_campaign(s, str(tmp_path / "c"), jobs=2)
+    bench = {r["monitor"]: r for r in SC.leaderboard(FL.fly_suite(B.suite_scenarios("smoke"), ["force_fight"], jobs=2))}
+    for m in ("keep", "force_fight"):
+        got = next(r for r in res["rows"] if r["monitor"] == m and r["group_by"] == "all")
+        for k, v in bench[m].items():
+            if k != "monitor":
+                assert got[k] == pytest.approx(v, rel=1e-12, nan_ok=True), (m, k)
+    with pytest.raises(ValueError, match=r"campaign.suite = 'nope' is not allowed; allowed: \['smoke'"):
+        C.load_spec({"kind": "suite", "suite": "nope"})
+    with pytest.raises(ValueError, match="campaign.grid does not apply to kind 'suite'"):
+        C.load_spec({"kind": "suite", "suite": "smoke", "grid": {}})

@@ -1,13 +1,13 @@
-"""Damage map (evaluate/damage_map.py, docs/damage_map.md): a few points of the real map, and the
+"""Damage map (evaluate/model/damage_map.py, docs/damage_map.md): a few points of the real map, and the
 bookkeeping (smallest damaging amplitude, bands) on hand-built inputs."""
 import math
 
 import numpy as np
 import pytest
 
-from evaluate.damage_map import (THESIS_CASE, amplitude_bands, budget_time_s, damage_map,
+from evaluate.model.damage_map import (THESIS_CASE, amplitude_bands, budget_time_s, damage_map,
                                  oscillation_frequency, smallest_damaging, spring_rupture_point)
-from evaluate.omf import allowable_stresses, lug_ratio, omf_rows, run_sweep
+from evaluate.model.omf_sweeps import allowable_stresses, lug_ratio, omf_rows, run_sweep
 from hydro_env import OMF, PlantParameters, calibrated, simulate
 
 VALUES = calibrated()

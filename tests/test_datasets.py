@@ -10,7 +10,7 @@ import pytest
 minari = pytest.importorskip("minari")
 
 import hydro_env  # noqa: E402
-from evaluate import datasets as D  # noqa: E402
+from evaluate.benchmark import datasets as D  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
@@ -51,7 +51,7 @@ def test_record_load_labels_card_and_replay(dpath, fmt):
         assert np.array_equal(D.replay(ds, i), ep.observations)  # bit for bit
     card = ds.storage.metadata["description"]
     fields = json.loads(card.split("```json\n")[1].split("```")[0])
-    from evaluate.benchmark import suite_hash
+    from evaluate.benchmark.suites import suite_hash
     assert fields["suite_hash"] == suite_hash(scenarios) and fields["flights"] == 4
     assert fields["env_spec"]["id"] == hydro_env.ENV_ID and fields["packages"]["minari"] == minari.__version__
     assert len(fields["git_commit"]) >= 40 or fields["git_commit"] == "unknown"
@@ -62,7 +62,7 @@ def test_record_load_labels_card_and_replay(dpath, fmt):
 def test_recover_environment_and_replay_in_a_fresh_process(dpath):
     scenarios, name = D.scenarios_for(None, 2, seed=3)  # two default 10 s flights
     D.record("force_fight", scenarios, "hydro_omf/fresh-v0", "hdf5", str(dpath), reference=False, suite_name=name)
-    code = ("import minari, numpy as np; from evaluate import datasets as D; "
+    code = ("import minari, numpy as np; from evaluate.benchmark import datasets as D; "
             "ds = minari.load_dataset('hydro_omf/fresh-v0'); env = ds.recover_environment(); "
             "print(type(env.unwrapped).__name__, env.spec.max_episode_steps, "
             "all(np.array_equal(D.replay(ds, i, env), ds[i].observations) for i in range(ds.total_episodes)))")

@@ -7,7 +7,9 @@ import os
 import numpy as np
 import pytest
 
-from evaluate.benchmark import make_monitor, metrics, suite_scenarios, wilson_interval
+from evaluate.benchmark.scoring import leaderboard_row, wilson_interval
+from evaluate.benchmark.suites import suite_scenarios
+from monitors.registry import make_monitor
 from hydro_env.env import ElevatorOMFEnv
 from monitors.learned import (DecisionRule, LearnedMonitor, CNNWeights, first_action, input_channels, is_detector,
                               mirror_channels, probabilities)
@@ -119,7 +121,7 @@ def test_teacher_labels_latch_the_teachers_decision(flights):
     assert (keep[keep >= 0] == 0).all() and (keep == -1).any()
     lab = teacher_labels(fl, "fusion")
     # the teacher flown in the env acts at the step where its labels turn on, on the same lane
-    from evaluate.benchmark import fly
+    from evaluate.benchmark.flights import fly
     n_act = D.decision_steps(fl)
     assert (lab[np.arange(len(fl)), n_act] == -1).all()
     for f in range(len(fl)):
@@ -162,7 +164,7 @@ def test_metrics_small_liquid_and_intervals():
             "early_passivation": False, "structure_spent": False, "damaging": False, "seed": 0}
     out = [dict(base, kind="electrical_liquid", amplitude=a, detected=d, detection_time_s=2.0 if d else None)
            for a, d in ((0.3, True), (0.6, True), (1.5, False), (4.0, True))]
-    m = metrics(out)
+    m = leaderboard_row(out)
     assert (m["small_liquid_isolated"], m["small_liquid_total"]) == (1, 2)
     assert m["liquid_min_detected_ma"] == 0.3
     assert m["small_liquid_isolated_ci95"] == wilson_interval(1, 2)
@@ -183,7 +185,7 @@ def test_training_command_writes_a_loadable_detector(tmp_path, tiny_data, algo, 
     assert card["decision_rule"]["threshold"] > 0 and card["wall_time_s"]["total"] > 0
     m = make_monitor(f"policy:{out}")
     assert isinstance(m, LearnedMonitor)
-    from evaluate.benchmark import fly
+    from evaluate.benchmark.flights import fly
     o = fly(m, suite_scenarios("smoke")[0])
     assert o["flight_s"] > 0
     with pytest.raises(ValueError, match="already holds a detector"):
@@ -214,14 +216,14 @@ def test_shipped_detector_card_and_rule(name):
     table = json.load(open(os.path.join(root, "rule_table.json")))
     assert D.select_rule(table) == m.rule
     chosen = card["rule_on_tuning_suites"]
-    assert chosen["false"] == chosen["wrong"] == chosen["early"] == 0
+    assert chosen["false_passivations"] == chosen["wrong_lane"] == chosen["early_passivations"] == 0
     assert any(os.path.samefile(p, root) for p in shipped_detectors())
 
 
 def test_monitor_acts_when_the_replay_says(tmp_path, flights, net_and_weights):
     """The monitor flown in the env passivates at the time the offline replay of its own probability
     sequence gives ((11 + 10 k) frames for trace step k), on that lane, and it counts as detected."""
-    from evaluate.benchmark import fly
+    from evaluate.benchmark.flights import fly
     sc, fl = flights
     net, arch, _w = net_and_weights
     f = int(np.flatnonzero(fl.lane > 0)[0])
@@ -252,16 +254,17 @@ def test_replay_and_selection_edges():
     tr = np.zeros((1, 5, 3), np.float32)
     tr[0, :, 0] = 1.0
     tr[0, 4] = [0.0, 1.0, 0.0]  # only the last step (the end's observation) says lane 1
-    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 0
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_detected"] == 0
     tr[0, 3] = [0.0, 1.0, 0.0]
-    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 1
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_detected"] == 1
     fl.budget[0, 2:] = 1.5  # spent after step 1: the env has ended the flight before step 3
-    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_caught"] == 0
-    row = dict(early=0, damaging=0, damaging_caught=0, omf=1, omf_caught=1, healthy=0, latency_periods_median=1.0)
-    table = [dict(row, threshold=0.9, persistence=1, false=2, wrong=0), dict(row, threshold=0.99, persistence=1,
-                                                                             false=1, wrong=0)]
+    assert D.replay(tr, fl, DecisionRule(0.9, 1))["omf_detected"] == 0
+    row = dict(early_passivations=0, damaging_total=0, damaging_detected=0, omf_total=1, omf_detected=1,
+               healthy_flights=0, latency_periods_median=1.0)
+    table = [dict(row, threshold=0.9, persistence=1, false_passivations=2, wrong_lane=0),
+             dict(row, threshold=0.99, persistence=1, false_passivations=1, wrong_lane=0)]
     assert D.select_rule(table) == DecisionRule(0.99, 1)  # none clean: the fewest false passivations
-    table = [dict(row, threshold=0.9, persistence=1, false=1, wrong=0, omf_caught=5),
-             dict(row, threshold=0.99, persistence=1, false=0, wrong=0, omf_caught=4),
-             dict(row, threshold=0.999, persistence=1, false=0, wrong=0, omf_caught=3)]
+    table = [dict(row, threshold=0.9, persistence=1, false_passivations=1, wrong_lane=0, omf_detected=5),
+             dict(row, threshold=0.99, persistence=1, false_passivations=0, wrong_lane=0, omf_detected=4),
+             dict(row, threshold=0.999, persistence=1, false_passivations=0, wrong_lane=0, omf_detected=3)]
     assert D.select_rule(table) == DecisionRule(0.999, 1)  # 0.99 alone is clean but its looser neighbour is not

@@ -96,16 +96,17 @@ def test_fusion_isolates_a_lying_lvdt(lane):
 
 
 def test_tune_replay_is_the_flight():
-    """monitors/tune.py's replay of a recorded keep flight gives the first passivation the monitor
-    makes in its own flight (the plant and its noise are identical until an action differs)."""
-    from evaluate.benchmark import fly
-    from monitors import tune
+    """The tuning replay of a recorded keep flight gives the outcome of the monitor's own flight up to
+    its first passivation (the plant and its noise are identical until an action differs)."""
+    from evaluate.benchmark.flights import fly
+    from evaluate.benchmark import tuning as tune
     healthy = ScenarioGenerator(healthy_fraction=1.0).sample(1)
     healthy = dataclasses.replace(healthy, duration_s=4.0, command=tuple(s for s in healthy.command if s.end_s <= 4.0))
     for sc in (_loaded_scenario(2, "spring_rupture"), healthy):
         out = fly(monitors.BUILTIN["fusion"](), sc)
         rep = tune.replay_outcome(monitors.BUILTIN["fusion"](), tune.record_flight(sc))
-        first = out["detection_time_s"] if out["detected"] else None
-        assert rep["time_s"] == pytest.approx(first) if first is not None else rep["time_s"] is None
-        assert rep["action"] == (2 if out["passivated_2"] else 1 if out["passivated_1"] else 0)
-        assert rep["false"] == out["false_passivation"] and rep["detected"] == out["detected"]
+        for k in ("passivated_1", "passivated_2", "detected", "false_passivation", "wrong_lane", "early_passivation"):
+            assert rep[k] == out[k], k
+        assert (rep["detection_time_s"] is None) == (out["detection_time_s"] is None)
+        if out["detected"]:
+            assert rep["detection_time_s"] == pytest.approx(out["detection_time_s"])

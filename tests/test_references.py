@@ -3,7 +3,7 @@ outside the repository (issue 14, item 6).
 
 Fails if a tracked .py or .md file under hydro_env/, monitors/, evaluate/, train/, docs/, tests/ or
 README.md names the project's external notes or a machine path. tests/test_validation.py is the one
-exception: it cross-checks ``evaluate.validate.ROWS`` against the external VALIDATION.md when that
+exception: it cross-checks ``evaluate.model.validate.ROWS`` against the external VALIDATION.md when that
 file exists beside the checkout. docs/references.md may say that such notes exist, not where.
 Also checks that every ``docs/references.md#anchor`` cited anywhere is an anchor of that page.
 """

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from evaluate import soak as S
+from evaluate.scaleout import soak as S
 
 
 def test_flights_cover_the_edges():
@@ -48,7 +48,7 @@ def test_soak_counts_and_resumes(tmp_path, monkeypatch):
         def act(self, obs):
             raise RuntimeError("monitor bug")
 
-    monkeypatch.setattr("evaluate.benchmark.make_monitor", lambda spec: Boom())
+    monkeypatch.setattr("evaluate.scaleout.soak.make_monitor", lambda spec: Boom())
     rec = S.fly_one(st, 1)  # flight 1: the "keep" actor, here Boom
     assert rec["exception"] == "RuntimeError" and "monitor bug" in rec["detail"]
     from hydro_env.env import ElevatorOMFEnv

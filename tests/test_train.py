@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from evaluate.policy import ObservationAdapter
+from monitors.policy import ObservationAdapter
 from hydro_env.env import ElevatorOMFEnv
 from hydro_env.scenarios import ScenarioGenerator
 
@@ -149,7 +149,7 @@ HydroOMF/ElevatorOMF-v0:
 
 
 def test_smoke_run_saves_a_policy_that_loads_and_acts(ppo_run):
-    from evaluate.policy import PolicyMonitor
+    from monitors.policy import PolicyMonitor
     model, out, info = ppo_run
     for f in ("model.zip", "vecnormalize.json", "config.yml", "versions.json", "eval.jsonl", "best/model.zip",
               "best/vecnormalize.json", "checkpoints/step_000001024/model.zip",
@@ -179,8 +179,9 @@ def test_loaded_policy_acts_identically(ppo_run):
     """The reloaded policy gives the live model's action probabilities on varied observations, with
     the live normalisation statistics; a checkpoint of the same run (other weights) is told apart,
     so this fails for a loader that drops the weights, the statistics or the architecture."""
-    from evaluate.benchmark import fly, suite_scenarios
-    from evaluate.policy import PolicyMonitor
+    from evaluate.benchmark.flights import fly
+    from evaluate.benchmark.suites import suite_scenarios
+    from monitors.policy import PolicyMonitor
     live, out, _ = ppo_run
     path = os.path.join(out, "model.zip")
     m1, m2 = PolicyMonitor(path), PolicyMonitor(path)
@@ -211,7 +212,7 @@ def test_resume_continues_from_the_checkpoint(ppo_run, tmp_path):
     assert info["resumed_from"] == str(ck) and len(info["segments"]) == 2
     assert os.path.exists(run / "checkpoints" / "step_000003072" / "model.zip")
     # the normalisation statistics carried on from the checkpoint's, not from scratch
-    from evaluate.policy import load_norm_stats
+    from monitors.policy import load_norm_stats
     before = load_norm_stats(str(run / "checkpoints" / "step_000001024" / "vecnormalize.json"))["obs_rms"]
     after = load_norm_stats(str(run / "vecnormalize.json"))["obs_rms"]
     # on top of the checkpoint's: 2048 steps and the 4 envs' first observations (from scratch: 2052 alone)
@@ -223,7 +224,7 @@ def test_resume_continues_from_the_checkpoint(ppo_run, tmp_path):
 
 def test_dqn_and_recurrent_ppo_smoke(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from evaluate.policy import PolicyMonitor
+    from monitors.policy import PolicyMonitor
     from train.trainer import train
     env_kw = f"env_kwargs: {{scenario_generator: {json.dumps(SHORT_GEN)}}}\n"
     cfg = _write(tmp_path / "dqn.yml", "n_envs: 4\nlearning_starts: 100\nbuffer_size: 2000\nbatch_size: 32\n"
@@ -255,7 +256,7 @@ def test_dqn_and_recurrent_ppo_smoke(tmp_path):
 
 
 def test_export_is_small_and_acts_the_same(ppo_run, tmp_path):
-    from evaluate.policy import PolicyMonitor
+    from monitors.policy import PolicyMonitor
     from train.export import export
     _, out, _ = ppo_run
     d = export(os.path.join(out, "model.zip"), str(tmp_path / "exported"))
@@ -273,7 +274,7 @@ def test_lane_symmetric_policy_swaps_with_the_lanes():
     import torch
     from gymnasium import spaces
 
-    from train.policies import LaneSymmetricPolicy
+    from monitors.policy_nets import LaneSymmetricPolicy
     torch.manual_seed(0)
     pol = LaneSymmetricPolicy(spaces.Box(-10, 10, (20 * 9,), np.float32), spaces.Discrete(3), lambda _: 1e-3,
                               lane_arch=[16], head_hidden=8)
@@ -296,7 +297,8 @@ def test_valve_features_wrapper_and_adapter_agree():
     pytest.importorskip("stable_baselines3")
     from hydro_env.sb3 import SB3VecEnv
     from train.config import env_arguments
-    from train.features import N_VALVE_FEATURES, ValveResidualVecEnv
+    from monitors.features import N_VALVE_FEATURES
+    from train.features import ValveResidualVecEnv
     w = 20
     venv = ValveResidualVecEnv(SB3VecEnv(num_envs=2, seed=3, **env_arguments(
         {"window_frames": w, "scenario_generator": SHORT_GEN})))
@@ -328,7 +330,7 @@ def test_valve_features_wrapper_and_adapter_agree():
                 n += 1
     assert n > 440
     # benchmark env (10-frame observations) through the adapter == the wider training env + the wrapper's code
-    from train.features import ValveResidualFeatures
+    from monitors.features import ValveResidualFeatures
     sc = ScenarioGenerator(duration_s=1.0, segment_duration_range_s=(0.3, 1.0)).sample(5)
     bench, wide = ElevatorOMFEnv(), ElevatorOMFEnv(window_frames=w)
     feat = ValveResidualFeatures(1)
@@ -354,8 +356,8 @@ def test_shipped_policy_is_bit_identical_to_the_pickle_loader():
     pytest.importorskip("stable_baselines3")
     import hashlib
 
-    from evaluate.benchmark import suite_scenarios
-    from evaluate.policy import PolicyMonitor
+    from evaluate.benchmark.suites import suite_scenarios
+    from monitors.policy import PolicyMonitor
     ref = json.load(open(os.path.join(os.path.dirname(__file__), "data", "shipped_policy_reference.json")))
     m = PolicyMonitor(os.path.join(SHIPPED, "model.zip"))
     env, scs = ElevatorOMFEnv(), suite_scenarios("dev")
@@ -407,7 +409,7 @@ def test_loading_a_crafted_policy_runs_nothing(tmp_path):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
 
-    from evaluate.policy import PolicyMonitor
+    from monitors.policy import PolicyMonitor
     marker = tmp_path / "ran"
     d, evil_pickle = _crafted_copy(tmp_path, marker)
     mon = PolicyMonitor(str(d / "model.zip"))  # loads and acts
@@ -426,7 +428,7 @@ def test_loading_a_crafted_policy_runs_nothing(tmp_path):
     (d / "vecnormalize.pkl").write_bytes(evil_pickle)
     with pytest.raises(ValueError, match=r"statistics are a pickle .*--convert-stats .*--trusted-pickle"):
         PolicyMonitor(str(d / "model.zip"))
-    from evaluate.policy import convert_legacy_norm_stats
+    from train.model_io import convert_legacy_norm_stats
     with pytest.raises(ValueError, match="can run arbitrary code.*trusted=True"):
         convert_legacy_norm_stats(str(d / "vecnormalize.pkl"))
     assert not marker.exists()
@@ -443,7 +445,7 @@ def test_policy_files_that_do_not_fit(tmp_path):
 
     import torch
 
-    from evaluate.policy import PolicyMonitor
+    from monitors.policy import PolicyMonitor
     d = tmp_path / "p"
     shutil.copytree(SHIPPED, d)
     src = zipfile.ZipFile(os.path.join(SHIPPED, "model.zip"))

@@ -1,10 +1,10 @@
 """One test per validation row (docs/references.md#validation-contract): the calibrated model in its band.
 
 Rows the model cannot reach stay failing, with their reason in docs/validation.md and in
-``evaluate.validate.KNOWN_MISSES``: their tests are strict xfails, so a row that starts to pass
+``evaluate.model.validate.KNOWN_MISSES``: their tests are strict xfails, so a row that starts to pass
 (or a new row that fails) turns the suite red. No band is widened here.
 
-The table lives in ``evaluate.validate.ROWS``. ``test_rows_are_the_contract`` cross-checks it against
+The table lives in ``evaluate.model.validate.ROWS``. ``test_rows_are_the_contract`` cross-checks it against
 the external contract the rows were copied from, the project's validation notes
 (``shared/reference/VALIDATION.md`` in the directory that holds this checkout), when that file exists, and skips
 otherwise: a clone of the repository alone has the rows and their sources in docs/references.md.
@@ -17,7 +17,7 @@ import re
 
 import pytest
 
-from evaluate import validate as V
+from evaluate.model import validate as V
 from hydro_env import PlantParameters, calibrated
 
 ROW_IDS = [r[0] for r in V.ROWS]
@@ -80,3 +80,18 @@ def test_step_rows_converge_when_the_step_is_halved():
         b, _ = V.run_step(fine, cmd, hm)
         for key in ("td_s", "tr_s", "sse_deg", "rate_deg_s"):
             assert b[key] == pytest.approx(a[key], rel=0.01), (cmd, hm, key)
+
+
+def test_report_is_pinned(records):
+    """Every row's value (calibrated and literal parameters) as in tests/data/validation_pinned.json:
+    a refactoring must not move the validation report (bands say what is acceptable, this says what
+    the model gives)."""
+    with open(os.path.join(HERE, "data", "validation_pinned.json")) as fh:
+        pinned = json.load(fh)["rows"]
+    assert sorted(pinned) == sorted(records)
+    for rid, want in pinned.items():
+        for k in ("value", "literal_value"):
+            if want[k] is None:  # not measurable (NaN, stored as null)
+                assert math.isnan(records[rid][k]), (rid, k)
+            else:
+                assert records[rid][k] == pytest.approx(want[k], rel=1e-9, abs=1e-12), (rid, k)

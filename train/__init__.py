@@ -4,7 +4,7 @@
 [--out DIR] [--resume CHECKPOINT]``; configs in rl-zoo3 style ship in ``train/configs/``; the saved
 run folder (model.zip, vecnormalize.pkl, config.yml, versions.json, best/, checkpoints/, tb/) is
 described in ``train/trainer.py`` and docs/training.md. ``python -m train.export RUN/model.zip DIR``
-makes the small inference copy that ``policies/`` ships; ``train/policies.py`` has the
+makes the small inference copy that ``policies/`` ships; ``monitors/policy_nets.py`` has the
 lane-symmetric PPO policy (config ``policy: LaneSymmetricPolicy``).
 
 Importing this package imports neither torch nor Stable-Baselines3; they are imported when a run

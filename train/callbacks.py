@@ -12,7 +12,15 @@ import time
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from evaluate.outputs import dumps_json
+from evaluate.benchmark.flights import KEEP, fly_scenarios
+from evaluate.benchmark.scoring import leaderboard_row
+from evaluate.benchmark.suites import suite_scenarios
+from evaluate.outputs import atomic_write_json, dumps_json
+from hydro_env.env import ElevatorOMFEnv
+from monitors.base import KeepMonitor
+from monitors.policy import PolicyMonitor
+
+from .model_io import observation_adapter, save_model_dir
 
 
 def _next_multiple(n: int, freq: int) -> int:
@@ -22,8 +30,8 @@ def _next_multiple(n: int, freq: int) -> int:
 class BenchmarkEvalCallback(BaseCallback):
     """Every ``eval_freq`` steps, flies the current policy (deterministic, with the current
     normalisation statistics) on the first ``n_scenarios`` scenarios of the ``dev`` suite through the
-    benchmark's own ``fly()`` and ``metrics()``: the logged ``eval/score`` is the benchmark score on
-    those flights. The best model so far is saved to ``out/best/`` (model.zip, vecnormalize.json,
+    benchmark's own ``fly_scenarios()`` and ``leaderboard_row()``: the logged ``eval/score`` is the
+    benchmark score on those flights. The best model so far is saved to ``out/best/`` (model.zip, vecnormalize.json,
     config.yml, eval.json) and every evaluation is appended to ``out/eval.jsonl``."""
 
     def __init__(self, eval_freq: int, n_scenarios: int, out_dir: str, cfg: dict, suite: str = "dev", verbose: int = 0):
@@ -35,7 +43,7 @@ class BenchmarkEvalCallback(BaseCallback):
             with open(best) as fh:
                 self.best_score = float(json.load(fh)["score"])
         self._scenarios = None
-        self._damaging = None
+        self._damaging_seeds = None
         self._env = None
         self.last = None
 
@@ -43,30 +51,19 @@ class BenchmarkEvalCallback(BaseCallback):
         self._next = _next_multiple(self.model.num_timesteps, self.eval_freq)
 
     def _prepare(self):
-        from evaluate.benchmark import fly, suite_scenarios
-        from hydro_env.env import ElevatorOMFEnv
-        from monitors.base import KeepMonitor
         self._scenarios = suite_scenarios(self.suite)[: self.n_scenarios]
         self._env = ElevatorOMFEnv()
-        keep = KeepMonitor()
-        # which OMFs are damaging: the benchmark's "keep" reference, flown once
-        self._damaging = [sc.omf is not None and fly(keep, sc, self._env)["structure_spent"] for sc in self._scenarios]
+        # which OMFs are damaging: the benchmark's keep reference, flown once
+        keep = fly_scenarios({KEEP: KeepMonitor()}, self._scenarios, env=self._env)
+        self._damaging_seeds = {r["seed"] for r in keep if r["damaging"]}
 
     def evaluate(self) -> dict:
-        from evaluate.benchmark import fly, metrics
-        from evaluate.policy import PolicyMonitor
-        from .trainer import observation_adapter
         if self._scenarios is None:
             self._prepare()
         t0 = time.perf_counter()
         monitor = PolicyMonitor.from_model(self.model, observation_adapter(self.model, self.cfg, copy_stats=True))
-        outcomes = []
-        for sc, dmg in zip(self._scenarios, self._damaging):
-            o = fly(monitor, sc, self._env)
-            o["damaging"] = bool(dmg)
-            o["monitor"] = monitor.name
-            outcomes.append(o)
-        m = metrics(outcomes)
+        outcomes = fly_scenarios({monitor.name: monitor}, self._scenarios, self._damaging_seeds, env=self._env)
+        m = leaderboard_row(outcomes)
         m["timesteps"] = int(self.model.num_timesteps)
         m["eval_s"] = time.perf_counter() - t0
         return m
@@ -90,10 +87,8 @@ class BenchmarkEvalCallback(BaseCallback):
                   f"({m['eval_s']:.1f} s)", flush=True)
         if m["score"] > self.best_score:
             self.best_score = m["score"]
-            from .trainer import save_model_dir
             d = os.path.join(self.out_dir, "best")
             save_model_dir(self.model, d, self.cfg)
-            from evaluate.outputs import atomic_write_json
             atomic_write_json(os.path.join(d, "eval.json"), m)
         return True
 
@@ -115,7 +110,6 @@ class CheckpointEveryCallback(BaseCallback):
         if self.save_freq <= 0 or self.model.num_timesteps < self._next:
             return True
         self._next = _next_multiple(self.model.num_timesteps, self.save_freq)
-        from .trainer import save_model_dir
         d = os.path.join(self.out_dir, "checkpoints", f"step_{self.model.num_timesteps:09d}")
         save_model_dir(self.model, d, self.cfg, replay_buffer=self.save_replay_buffer)
         self.saved.append(d)

@@ -22,16 +22,25 @@ from __future__ import annotations
 
 import copy
 import inspect
-import math
 import os
 import re
 from importlib import resources
 from typing import Any, Mapping
 
+from hydro_env.scenarios import ScenarioGenerator
+from monitors.policy_format import (
+    ALGO_CLASSES,
+    CUSTOM_POLICIES,
+    SCHEDULE_KEYS,
+    ConfigError,
+    LinearSchedule,
+    policy_kwargs,
+    schedule,
+)
+
+
 ENV_ID = "HydroOMF/ElevatorOMF-v0"
 ALGOS = ("ppo", "recurrent-ppo", "dqn")
-ALGO_CLASSES = {"ppo": ("stable_baselines3", "PPO"), "recurrent-ppo": ("sb3_contrib", "RecurrentPPO"),
-                "dqn": ("stable_baselines3", "DQN")}
 DEFAULT_POLICY = {"ppo": "MlpPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 # run keys and their defaults (None: no default, filled from elsewhere)
@@ -47,7 +56,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "checkpoint_freq": 200_000,  # environment steps between checkpoints; 0 = only the final save
     "save_replay_buffer": False,  # off-policy algorithms: also checkpoint the replay buffer (large)
     "initial_keep_probability": None,  # PPO / RecurrentPPO: start the policy at P(keep) = p per step (None: uniform)
-    "features": None,  # derived observation features appended to the window (train/features.py): None or valve_residual
+    "features": None,  # derived observation features appended to the window (monitors/features.py): None or valve_residual
 }
 RUN_KEYS = tuple(RUN_DEFAULTS)
 # constructor arguments the trainer sets itself: not allowed in a config
@@ -55,14 +64,6 @@ RESERVED_ALGO_KEYS = ("policy", "env", "seed", "device", "tensorboard_log", "ver
 NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
 # ElevatorOMFEnv arguments a config may set (render_mode and the private batch arguments are the trainer's)
 ENV_KWARGS = ("decision_frames", "window_frames", "exposure_s", "parameter_set_name", "scenario_generator", "reward")
-ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU",
-               "silu": "SiLU"}
-SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
-CUSTOM_POLICIES = {"LaneSymmetricPolicy": ("ppo",)}  # train/policies.py, and the algorithms they fit
-
-
-class ConfigError(ValueError):
-    """A bad config or CLI value; the message names the parameter and what is allowed."""
 
 
 def check_algo(algo: str) -> str:
@@ -231,7 +232,6 @@ def env_arguments(env_kwargs: Mapping[str, Any]) -> dict:
     """ElevatorOMFEnv keyword arguments from a config's env_kwargs (the generator built from its mapping)."""
     out = dict(env_kwargs)
     if out.get("scenario_generator") is not None:
-        from hydro_env.scenarios import ScenarioGenerator
         sg = dict(out["scenario_generator"])
         for k, v in sg.items():  # YAML has lists where the dataclass has tuples
             if isinstance(v, list):
@@ -240,69 +240,6 @@ def env_arguments(env_kwargs: Mapping[str, Any]) -> dict:
             out["scenario_generator"] = ScenarioGenerator(**sg)
         except TypeError as exc:
             raise ConfigError(f"env_kwargs.scenario_generator: {exc}") from exc
-    return out
-
-
-def schedule(name: str, value):
-    """A number, or rl-zoo3's ``lin_<start>`` (linear decay to 0 over the run) as an SB3 schedule."""
-    if isinstance(value, bool):
-        raise ConfigError(f"{name} must be a number or 'lin_<number>', got {value!r}")
-    if isinstance(value, (int, float)):
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{name} must be > 0, got {value!r}")
-        return float(value)
-    if isinstance(value, str) and value.startswith("lin_"):
-        try:
-            start = float(value[4:])
-        except ValueError:
-            start = math.nan
-        if not (math.isfinite(start) and start > 0):
-            raise ConfigError(f"{name} = {value!r}: 'lin_<number>' needs a number > 0")
-        return LinearSchedule(start)
-    raise ConfigError(f"{name} must be a number or 'lin_<number>', got {value!r}")
-
-
-class LinearSchedule:
-    """``start * progress_remaining`` (picklable, so saved models keep it)."""
-
-    def __init__(self, start: float):
-        self.start = float(start)
-
-    def __call__(self, progress_remaining: float) -> float:
-        return self.start * progress_remaining
-
-    def __repr__(self):
-        return f"lin_{self.start:g}"
-
-
-def policy_kwargs(value) -> dict:
-    """``policy_kwargs`` with ``activation_fn`` given by name (tanh, relu, ...) turned into the torch class."""
-    if not isinstance(value, dict):
-        raise ConfigError(f"policy_kwargs must be a mapping (net_arch, activation_fn, ...), got {value!r}")
-    out = dict(value)
-    act = out.get("activation_fn")
-    if act is not None:
-        if not isinstance(act, str) or act.lower() not in ACTIVATIONS:
-            raise ConfigError(f"policy_kwargs.activation_fn must be one of {sorted(ACTIVATIONS)}, got {act!r}")
-    return out
-
-
-def torch_policy_kwargs(value) -> dict:
-    out = policy_kwargs(value)
-    if isinstance(out.get("activation_fn"), str):
-        import torch.nn as nn
-        out["activation_fn"] = getattr(nn, ACTIVATIONS[out["activation_fn"].lower()])
-    return out
-
-
-def algo_kwargs(cfg: Mapping[str, Any]) -> dict:
-    """The algorithm's constructor arguments from a resolved config (schedules and classes built)."""
-    out = dict(cfg["hyperparameters"])
-    for k in SCHEDULE_KEYS:
-        if k in out:
-            out[k] = schedule(k, out[k])
-    if "policy_kwargs" in out:
-        out["policy_kwargs"] = torch_policy_kwargs(out["policy_kwargs"])
     return out
 
 

@@ -23,16 +23,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evaluate.benchmark.scoring import leaderboard_row
+from evaluate.benchmark.stress import STRESS_FAMILIES, family_generator
 from evaluate.outputs import atomic_write_json
 from hydro_env.env import OBS_LIMIT
 from hydro_env.env_core import FEATURE_SCALE, PlantBatch, RewardConfig
+from hydro_env.outcome import flight_outcome
 from hydro_env.params import parameter_set
 from hydro_env.scenarios import OMF_KINDS, Scenario, ScenarioGenerator
-from monitors.learned import (CLIP, N_CHANNELS, DecisionRule, first_action, input_channels, mirror_channels)
+from monitors.learned import (CLIP, N_CHANNELS, DecisionRule, first_action, input_channels, mirror_channels,
+                              probabilities)
 
 DECISION_FRAMES = 10
 FRAME_S = 0.002
 KIND_CODE = {None: 0, **{k: i + 1 for i, k in enumerate(OMF_KINDS)}}
+KIND_NAME = {v: k for k, v in KIND_CODE.items()}
 
 
 # ------------------------------------------------------------------ flights
@@ -142,7 +147,6 @@ def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, 
 # the training mixture: (generator settings, flights); the stress families' settings with seeds of
 # their own ("train/<family>/i"), beside the default generator, so the data covers the envelope
 def training_mixture(scale: float = 1.0) -> list[tuple[str, ScenarioGenerator, int]]:
-    from evaluate.stress import STRESS_FAMILIES, family_generator
     mix = [("default", ScenarioGenerator(), 1200), ("default_omf", ScenarioGenerator(healthy_fraction=0.2), 400)]
     for fam, (_s, healthy, _n) in STRESS_FAMILIES.items():
         mix.append((fam, family_generator(fam), 300 if healthy > 0 else 150))
@@ -330,7 +334,6 @@ def validation_metrics(net, arch, fl: Flights, labels: np.ndarray, n: int = 4096
 def probability_traces(weights, arch: dict, fl: Flights, batch: int = 2048) -> np.ndarray:
     """(F, steps, 3) the numpy monitor's probabilities at every decision step of every keep-flight:
     what ``LearnedMonitor`` would output there (it sees the same observations until it acts)."""
-    from monitors.learned import probabilities
     steps = fl.budget.shape[1] - 1
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
     out = np.zeros((len(fl), steps, 3), np.float32)
@@ -343,36 +346,32 @@ def probability_traces(weights, arch: dict, fl: Flights, batch: int = 2048) -> n
     return out
 
 
-def replay(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> dict:
-    """Outcomes of ``rule`` replayed on keep-flight traces (the budget after a passivation is
-    approximated by the keep-flight's budget at that step): counts for tuning a rule."""
+def replay_outcomes(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> list[dict]:
+    """The outcome records (hydro_env.outcome) of ``rule`` replayed on keep-flight traces, each up
+    to the rule's first passivation, labelled ``damaging`` from the keep flight; the budget used
+    after a passivation is approximated by the keep-flight's at that step."""
     steps = traces.shape[1]
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
-    out = {"false": 0, "early": 0, "wrong": 0, "damaging": int(fl.damaging.sum()), "damaging_caught": 0,
-           "omf": int((fl.lane > 0).sum()), "omf_caught": 0, "latency_periods": [], "healthy": int((fl.lane == 0).sum())}
     n_act = decision_steps(fl)
+    out = []
     for f in range(len(fl)):
         spent = np.flatnonzero(fl.budget[f, 1:] >= 1.0)  # the env terminates the flight there
         stop = min(int(n_act[f]), int(spent[0]) + 1 if spent.size else steps)
         k, lane = first_action(traces[f, :stop], rule)
-        if k < 0:
-            continue
-        t = ends[k] * FRAME_S
-        if fl.lane[f] == 0:
-            out["false"] += 1
-        elif t < fl.onset_s[f]:
-            out["early"] += 1
-        elif lane != fl.lane[f]:
-            out["wrong"] += 1
-        else:
-            out["omf_caught"] += 1
-            if fl.damaging[f] and fl.budget[f, k + 1] < 1.0:
-                out["damaging_caught"] += 1
-            if fl.kind[f] != KIND_CODE["spring_rupture"]:
-                out["latency_periods"].append((t - fl.onset_s[f]) * fl.frequency_hz[f])
-    lat = out.pop("latency_periods")
-    out["latency_periods_median"] = float(np.median(lat)) if lat else math.nan
+        acted = k >= 0
+        t = ends[k] * FRAME_S if acted else None
+        kind = KIND_NAME[int(fl.kind[f])]
+        o = flight_outcome(int(fl.seeds[f]), kind, int(fl.lane[f]), float(fl.onset_s[f]), float(fl.frequency_hz[f]),
+                           float(fl.amplitude[f]), tuple(t if acted and lane == ln else None for ln in (1, 2)),
+                           float(fl.budget[f, k + 1] if acted else fl.budget[f, stop]), stop * DECISION_FRAMES * FRAME_S)
+        o["damaging"] = bool(fl.damaging[f])
+        out.append(o)
     return out
+
+
+def replay(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> dict:
+    """The leaderboard row (evaluate.benchmark.scoring) of ``rule`` replayed on keep-flight traces."""
+    return leaderboard_row(replay_outcomes(traces, fl, rule))
 
 
 def tune_rule(traces: np.ndarray, fl: Flights, thresholds=None, persistences=(1, 2, 3, 4, 5, 6, 8, 10),
@@ -391,7 +390,7 @@ def tune_rule(traces: np.ndarray, fl: Flights, thresholds=None, persistences=(1,
 
 def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
     """The choice of :func:`tune_rule` from its table (see there)."""
-    clean = {(r["threshold"], r["persistence"]) for r in table if r["false"] + r["early"] + r["wrong"] == 0}
+    clean = {(r["threshold"], r["persistence"]) for r in table if _bad(r) == 0}
     ths = {r["threshold"] for r in table}
     lower = {th: max([t for t in ths if t < th], default=th) for th in ths}  # each threshold's next looser one
 
@@ -403,8 +402,8 @@ def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
     if not ok:
         ok = [r for r in table if (r["threshold"], r["persistence"]) in clean]
     if not ok:  # no clean rule at all: the fewest bad passivations, and the caller is told
-        fewest = min(r["false"] + r["early"] + r["wrong"] for r in table)
-        ok = [r for r in table if r["false"] + r["early"] + r["wrong"] == fewest]
+        fewest = min(_bad(r) for r in table)
+        ok = [r for r in table if _bad(r) == fewest]
         print(f"  select_rule: no rule is free of false / early / wrong-lane passivations on the tuning flights; "
               f"the best has {fewest}", flush=True)
 
@@ -412,8 +411,13 @@ def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
         v = r["latency_periods_median"]
         return 1e9 if v is None or not math.isfinite(v) else v
 
-    best = max(ok, key=lambda r: (r["damaging_caught"], r["omf_caught"], -lat(r)))
+    best = max(ok, key=lambda r: (r["damaging_detected"], r["omf_detected"], -lat(r)))
     return DecisionRule(best["threshold"], best["persistence"])
+
+
+def _bad(row: dict) -> int:
+    """False, early and wrong-lane passivations of a leaderboard row."""
+    return row["false_passivations"] + row["early_passivations"] + row["wrong_lane"]
 
 
 # ------------------------------------------------------------------ the whole recipe

@@ -4,7 +4,7 @@ Copies model.zip with the optimizer's running moments dropped (a fresh optimizer
 hyperparameters and normalisation are unchanged, so the actions are identical; resume from the run's
 own checkpoints, not from an export), vecnormalize.json, config.yml, versions.json and, when present,
 best/eval.json as eval.json. This is how ``policies/<name>/`` is made. The model is read the safe way
-(evaluate.policy.load_model: nothing in the zip is executed).
+(monitors.policy.load_model: nothing in the zip is executed).
 
 ``python -m train.export --convert-stats RUN/vecnormalize.pkl --trusted-pickle`` rewrites a legacy
 pickled VecNormalize as vecnormalize.json beside it. Unpickling runs any code the file holds:
@@ -17,14 +17,18 @@ import os
 import shutil
 import sys
 
+from evaluate.outputs import atomic_write_json
+from monitors.policy import LEGACY_NORM_STATS_FILE, NORM_STATS_FILE, load_model
+from monitors.policy_format import read_config
+
+from .model_io import convert_legacy_norm_stats
+
 
 def export(src: str, dest: str) -> str:
-    from evaluate.outputs import atomic_write_json
-    from evaluate.policy import LEGACY_NORM_STATS_FILE, NORM_STATS_FILE, _read_config, load_model
     if not os.path.isfile(src):
         raise ValueError(f"model {src!r} does not exist")
     folder = os.path.dirname(os.path.abspath(src))
-    cfg = _read_config(os.path.join(folder, "config.yml"))
+    cfg = read_config(os.path.join(folder, "config.yml"))
     if cfg is None:
         raise ValueError(f"model {src!r}: no config.yml beside it (the policy is rebuilt from it)")
     if not os.path.exists(os.path.join(folder, NORM_STATS_FILE)) and \
@@ -57,7 +61,6 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         if a.convert_stats:
-            from evaluate.policy import convert_legacy_norm_stats
             print(f"wrote {convert_legacy_norm_stats(a.convert_stats, trusted=a.trusted_pickle)}")
             return 0
         if not (a.model and a.dest):

@@ -21,10 +21,15 @@ import time
 
 import numpy as np
 
+from evaluate.benchmark.stress import stress_scenarios
+from evaluate.benchmark.suites import suite_scenarios
 from evaluate.outputs import atomic_write_json
+from hydro_env.env_core import FEATURE_SCALE
+from monitors.learned import CNNWeights
+from monitors.registry import make_monitor
 
 from . import detector as D
-from .trainer import versions
+from .model_io import versions
 
 LEARNED_ALGOS = ("supervised", "bc", "dagger")
 
@@ -33,8 +38,6 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
     """(F, steps) labels from a teacher monitor flown on each keep-flight's observation stream
     (rebuilt from the recorded frames: equal to the env's to within 1 ulp of float32): 0 before its
     first passivation, the lane it passivates from then on."""
-    from evaluate.benchmark import make_monitor
-    from hydro_env.env_core import FEATURE_SCALE
     steps = fl.budget.shape[1] - 1
     labels = np.zeros((len(fl), steps), np.int64)
     teacher = make_monitor(teacher_spec)
@@ -101,8 +104,6 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     log(f"  {len(train_fl)} flights ({int((train_fl.lane > 0).sum())} OMF, {int(train_fl.damaging.sum())} damaging) "
         f"in {t_data:.0f} s")
 
-    from evaluate.benchmark import suite_scenarios
-    from evaluate.stress import stress_scenarios
     log("[2/4] tuning flights: dev + stress_dev keep-flights")
     sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
     n_dev = max(1, int(round(200 * tune_scale)))
@@ -122,7 +123,6 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
     if algo == "dagger":
         for r in range(dagger_rounds):
-            from monitors.learned import CNNWeights
             weights = CNNWeights(net.export(), tuple(arch["strides"]))
             traces = D.probability_traces(weights, arch, train_fl)
             rule, _ = D.tune_rule(traces, train_fl)
@@ -135,7 +135,6 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                 f"(teacher labels)")
             net, arch, more = D.train_network(train_fl, visited, cfg, log=log, start=(net, arch))
             curve.extend(more)
-    from monitors.learned import CNNWeights
     weights_arrays = net.export()
     weights = CNNWeights(weights_arrays, tuple(arch["strides"]))
     t_train = time.perf_counter() - t_start - t_data

@@ -4,7 +4,7 @@ Output directory (``--out``)::
 
     model.zip          the final model (SB3 zip: policy weights, optimizer state, hyperparameters)
     vecnormalize.json  the VecNormalize statistics the policy's observations are scaled with (if normalize;
-                       JSON, evaluate.policy.save_norm_stats: no pickle to trust)
+                       JSON, train.model_io.save_norm_stats: no pickle to trust)
     config.yml         the resolved config: algo, run keys, hyperparameters, seed (what PolicyMonitor reads)
     versions.json      python / numpy / numba / torch / SB3 / gymnasium / hydro-omf versions, git commit,
                        command, wall time, total steps, steps/s
@@ -16,29 +16,34 @@ Output directory (``--out``)::
 """
 from __future__ import annotations
 
-import copy
 import json
+import math
 import os
-import platform
-import subprocess
 import sys
 import time
 
+from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
+
+from evaluate.outputs import atomic_write_json
+from hydro_env.sb3 import SB3VecEnv
+from monitors.policy import LEGACY_NORM_STATS_FILE, NORM_STATS_FILE, load_norm_stats
+from monitors.policy_format import algo_kwargs
+from monitors.policy_nets import CUSTOM_POLICIES
+
 from . import config as C
+from .callbacks import BenchmarkEvalCallback, CheckpointEveryCallback
+from .features import ValveResidualVecEnv
+from .model_io import apply_norm_stats, save_model_dir, versions
 
 
 def make_venv(cfg: dict, seed: int | None, vecnormalize_path: str | None = None):
     """SB3VecEnv (native batch) -> VecMonitor -> VecNormalize (if configured; with the statistics of
     ``vecnormalize_path``, a vecnormalize.json, when resuming) -> VecFrameStack (if > 1)."""
-    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
-    from hydro_env.sb3 import SB3VecEnv
     venv = VecMonitor(SB3VecEnv(num_envs=cfg["n_envs"], seed=seed, **C.env_arguments(cfg["env_kwargs"])))
     if cfg.get("features"):
-        from .features import ValveResidualVecEnv
         venv = ValveResidualVecEnv(venv, cfg["features"], cfg["env_kwargs"].get("decision_frames", 10))
     if vecnormalize_path is not None:
-        from evaluate.policy import apply_norm_stats, load_norm_stats
         stats = load_norm_stats(vecnormalize_path)
         venv = VecNormalize(venv, training=True, **{k: stats[k] for k in ("norm_obs", "norm_reward", "clip_obs",
                                                                           "clip_reward", "gamma", "epsilon")})
@@ -52,77 +57,13 @@ def make_venv(cfg: dict, seed: int | None, vecnormalize_path: str | None = None)
     return venv
 
 
-def observation_adapter(model, cfg: dict, copy_stats: bool = False):
-    """The PolicyMonitor adapter for ``model`` trained with ``cfg`` (its live VecNormalize statistics)."""
-    from evaluate.policy import BENCH_DECISION_FRAMES, BENCH_WINDOW_FRAMES, ObservationAdapter
-    vn = model.get_vec_normalize_env()
-    obs_rms, clip, eps = None, 10.0, 1e-8
-    if vn is not None and vn.norm_obs:
-        obs_rms = copy.deepcopy(vn.obs_rms) if copy_stats else vn.obs_rms
-        clip, eps = vn.clip_obs, vn.epsilon
-    ek = cfg["env_kwargs"]
-    return ObservationAdapter(ek.get("window_frames", BENCH_WINDOW_FRAMES), ek.get("decision_frames", BENCH_DECISION_FRAMES),
-                              cfg["frame_stack"], obs_rms, clip, eps, cfg.get("features"))
-
-
-def save_model_dir(model, folder: str, cfg: dict, replay_buffer: bool = False) -> str:
-    """model.zip + vecnormalize.json (if any) + config.yml (+ replay_buffer.pkl) into ``folder``."""
-    from evaluate.policy import NORM_STATS_FILE, save_norm_stats
-    os.makedirs(folder, exist_ok=True)
-    model.save(os.path.join(folder, "model.zip"))
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        save_norm_stats(vn, os.path.join(folder, NORM_STATS_FILE))
-    C.dump({**cfg, "num_timesteps": int(model.num_timesteps)}, os.path.join(folder, "config.yml"))
-    if replay_buffer and getattr(model, "replay_buffer", None) is not None:
-        model.save_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
-    return folder
-
-
-def versions(extra: dict | None = None) -> dict:
-    """Package versions, git commit and the run's numbers (versions.json)."""
-    from importlib import metadata
-    out = {"python": platform.python_version(), "platform": platform.platform(), "cpu_count": os.cpu_count()}
-    for name, dist in (("numpy", "numpy"), ("numba", "numba"), ("torch", "torch"), ("stable_baselines3",
-                       "stable-baselines3"), ("sb3_contrib", "sb3-contrib"), ("gymnasium", "gymnasium"),
-                       ("hydro_omf", "hydro-omf")):
-        try:
-            out[name] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    if out["hydro_omf"] is None:  # run from a checkout (PYTHONPATH=.) without pip install
-        try:
-            import tomllib
-            with open(os.path.join(root, "pyproject.toml"), "rb") as fh:
-                out["hydro_omf"] = tomllib.load(fh)["project"]["version"]
-        except (OSError, KeyError, ImportError, ValueError):
-            pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                                timeout=10).stdout.strip() or None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=10).stdout.strip() != ""
-    except (OSError, subprocess.SubprocessError):
-        commit, dirty = None, None
-    out["git_commit"], out["git_dirty"] = commit, dirty
-    try:
-        import torch
-        out["torch_threads"] = torch.get_num_threads()
-    except ImportError:
-        pass
-    out.update(extra or {})
-    return out
-
-
 def _build_model(cfg: dict, venv, seed, tb_dir: str, verbose: int):
     cls = C.algo_class(cfg["algo"])
     policy = cfg["policy"]
-    if policy in C.CUSTOM_POLICIES:
-        from .policies import CUSTOM_POLICIES
+    if policy in CUSTOM_POLICIES:
         policy = CUSTOM_POLICIES[policy]
     model = cls(policy, venv, seed=seed, device="cpu", tensorboard_log=tb_dir, verbose=verbose,
-                **C.algo_kwargs(cfg))
+                **algo_kwargs(cfg))
     if cfg.get("initial_keep_probability") is not None:
         bias_towards_keep(model, cfg["initial_keep_probability"])
     return model
@@ -135,10 +76,9 @@ def bias_towards_keep(model, p: float) -> None:
     nothing but 3-step episodes (and the env spends its time resetting); from a policy that keeps
     most of the time, a passivation is a rare exploratory event, as in the benchmark's flights.
     SB3 initialises the action head with gain 0.01, so its bias sets the start."""
-    import math
 
     import torch
-    if hasattr(model.policy, "set_keep_probability"):  # train.policies.LaneSymmetricPolicy
+    if hasattr(model.policy, "set_keep_probability"):  # monitors.policy_nets.LaneSymmetricPolicy
         model.policy.set_keep_probability(p)
         return
     net = model.policy.action_net
@@ -177,7 +117,6 @@ def train(algo: str | None = None, config: str | None = None, total_steps: int |
                 cfg[k] = C._positive_int(k, v, allow_zero=k in ("eval_freq", "checkpoint_freq"))
         done = int(cfg.pop("num_timesteps", 0))
         seed = cfg.get("seed", seed)
-        from evaluate.policy import LEGACY_NORM_STATS_FILE, NORM_STATS_FILE
         if os.path.exists(os.path.join(ck, NORM_STATS_FILE)):
             vn_path = os.path.join(ck, NORM_STATS_FILE)
         elif os.path.exists(os.path.join(ck, LEGACY_NORM_STATS_FILE)):
@@ -209,7 +148,6 @@ def train(algo: str | None = None, config: str | None = None, total_steps: int |
     os.makedirs(out, exist_ok=True)
     tb_dir = os.path.join(out, "tb")
 
-    from .callbacks import BenchmarkEvalCallback, CheckpointEveryCallback
     if resume:
         cls = C.algo_class(cfg["algo"])
         # the resumed env gets fresh (still seeded) scenario streams
@@ -255,7 +193,6 @@ def train(algo: str | None = None, config: str | None = None, total_steps: int |
         info["segments"] = old.get("segments", [{k: old.get(k) for k in ("command", "wall_time_s", "total_steps")}])
         info["segments"].append({k: info[k] for k in ("command", "wall_time_s", "total_steps")})
         info["wall_time_total_s"] = round(sum(s["wall_time_s"] or 0 for s in info["segments"]), 1)
-    from evaluate.outputs import atomic_write_json
     atomic_write_json(prev, info)
     venv.close()
     return model, out, info

@@ -1,10 +1,10 @@
 # PPO on the native batch (rl-zoo3 layout: hyperparameters under the env id).
 # Run keys: policy, n_timesteps, n_envs, normalize, frame_stack, env_kwargs, eval_freq, eval_scenarios,
 # checkpoint_freq, save_replay_buffer, initial_keep_probability; every other key is a PPO argument.
-# Experimental: the lane-symmetric network (train/policies.py). Two runs of it (ent_coef 0.001 and
+# Experimental: the lane-symmetric network (monitors/policy_nets.py). Two runs of it (ent_coef 0.001 and
 # 0.01, 400k and 500k steps) collapsed to "keep" (docs/training.md); this is the second one.
 HydroOMF/ElevatorOMF-v0:
-  # the two actuators' symmetry built into the network (train/policies.py); MlpPolicy works too
+  # the two actuators' symmetry built into the network (monitors/policy_nets.py); MlpPolicy works too
   policy: LaneSymmetricPolicy
   n_timesteps: !!float 1e6
   n_envs: 32

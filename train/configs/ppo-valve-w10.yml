@@ -14,7 +14,7 @@ HydroOMF/ElevatorOMF-v0:
   env_kwargs: {window_frames: 10}
   # start near "keep": passivations are rare exploratory events from the first update on
   initial_keep_probability: 0.995
-  # force_fight's valve-model residuals and force-fight counter (train/features.py), normalised with the rest
+  # force_fight's valve-model residuals and force-fight counter (monitors/features.py), normalised with the rest
   features: valve_residual
   n_steps: 64
   batch_size: 512

@@ -1,7 +1,7 @@
 # PPO on the native batch (rl-zoo3 layout: hyperparameters under the env id).
 # Run keys: policy, n_timesteps, n_envs, normalize, frame_stack, env_kwargs, eval_freq, eval_scenarios,
 # checkpoint_freq, save_replay_buffer, initial_keep_probability; every other key is a PPO argument.
-# ppo.yml plus the valve-model features of force_fight (train/features.py) appended to the observation.
+# ppo.yml plus the valve-model features of force_fight (monitors/features.py) appended to the observation.
 HydroOMF/ElevatorOMF-v0:
   policy: MlpPolicy
   n_timesteps: !!float 3e6
@@ -12,7 +12,7 @@ HydroOMF/ElevatorOMF-v0:
   env_kwargs: {window_frames: 50}
   # start near "keep": passivations are rare exploratory events from the first update on
   initial_keep_probability: 0.995
-  # force_fight's valve-model residuals and force-fight counter (train/features.py), normalised with the rest
+  # force_fight's valve-model residuals and force-fight counter (monitors/features.py), normalised with the rest
   features: valve_residual
   n_steps: 64
   batch_size: 512

@@ -22,8 +22,10 @@ from hydro_env import PlantParameters, calibrated, simulate, thesis_force_fight,
 from hydro_env.plant.surface import natural_frequency_hz
 from hydro_env.rigs import ehsv_frequency_response, surface_frequency_response
 
-from . import metrics
-from .omf import omf_rows, run_sweep, sweep_point
+from ..outputs import atomic_write_json, check_output_dir, check_output_path
+from . import measurements
+from .omf_sweeps import omf_rows, run_sweep, sweep_point
+
 
 # (id, unit, thesis value as published, band): the validation contract
 # (docs/references.md#validation-contract); tests/test_validation.py cross-checks it against the
@@ -107,7 +109,7 @@ def model_variants(base_name: str, overrides: dict | None = None) -> dict[str, P
 # ------------------------------------------------------------------ experiments
 def run_step(params: PlantParameters, command_deg: float, hinge_moment_inlbf: float = 0.0):
     res = simulate(params, command_deg, hinge_moment_inlbf, STEP_DURATION_S, decimation=STEP_DECIMATION)
-    m = metrics.step_metrics(res["time_s"], res["surface_deg"], command_deg)
+    m = measurements.step_metrics(res["time_s"], res["surface_deg"], command_deg)
     m["force_fight_lbf"] = abs(float(res["force_fight_lbf"][-1]))
     return m, res
 
@@ -123,8 +125,8 @@ def closed_loop_point(params: PlantParameters, freq_hz: float, amplitude_deg: fl
     sel = t >= t_from - 1e-12
     tt = t[sel]
     y = res["surface_deg"][sel]
-    yc = metrics.fourier_coefficient(tt, y, freq_hz)
-    uc = metrics.fourier_coefficient(tt, amplitude_deg * np.sin(w * tt), freq_hz)
+    yc = measurements.fourier_coefficient(tt, y, freq_hz)
+    uc = measurements.fourier_coefficient(tt, amplitude_deg * np.sin(w * tt), freq_hz)
     return yc / uc
 
 
@@ -148,7 +150,7 @@ def closed_loop_response(variants: dict[str, PlantParameters], freqs=FR_FREQS_HZ
         gain = 20 * np.log10(np.abs(h))
         phase = np.degrees(np.unwrap(np.angle(h)))
         result[name] = {"freq_hz": np.asarray(freqs), "gain_db": gain, "phase_deg": phase,
-                        **metrics.closed_loop_margins(freqs, gain, phase)}
+                        **measurements.closed_loop_margins(freqs, gain, phase)}
     return result
 
 
@@ -197,9 +199,9 @@ def compute_rows(jobs: int | None = None, keep_traces: bool = False, overrides: 
     traces["surface"] = (SURF_FREQS_HZ, smag, sph)
     pv = p.values
     block = {
-        "EHSV_RES": metrics.resonance_peak_hz(EHSV_FREQS_HZ, mag),
+        "EHSV_RES": measurements.resonance_peak_hz(EHSV_FREQS_HZ, mag),
         "EHSV_WHP": p.whp_hz,
-        "SURF_RES": metrics.resonance_peak_hz(SURF_FREQS_HZ, smag),
+        "SURF_RES": measurements.resonance_peak_hz(SURF_FREQS_HZ, smag),
         "SURF_FN": natural_frequency_hz(pv["surface_stiffness_inlbf_per_rad"], pv["lug_stiffness_inlbf_per_rad"][0],
                                         pv["lug_stiffness_inlbf_per_rad"][1], pv["surface_inertia_inlbf_s2_per_rad"]),
     }
@@ -273,7 +275,6 @@ def convergence(jobs: int | None = None, factor: float = 0.5) -> int:
 
 def main(json_path: str | None = None, plots_dir: str | None = None, jobs: int | None = None,
          force: bool = False) -> int:
-    from .outputs import atomic_write_json, check_output_dir, check_output_path
     if json_path:
         check_output_path(json_path, force, "--json")
     if plots_dir:

@@ -5,6 +5,10 @@ import os
 
 import numpy as np
 
+from hydro_env import simulate
+
+from .omf_sweeps import allowable_stresses
+
 
 def _plt():
     import matplotlib
@@ -128,7 +132,6 @@ def validation_plots(traces, records, outdir: str) -> list[str]:
 def omf_plots(traces, records, outdir: str) -> list[str]:
     """Figs 4-17..4-26 (electrical OMF at 1, 50, 100 Hz and over the sweep), 4-28 and 4-31 (stress
     against the allowable at the rod and the lug)."""
-    from .omf import allowable_stresses
     plt = _plt()
     os.makedirs(outdir, exist_ok=True)
     files = []
@@ -232,7 +235,6 @@ def damped_force_velocity(params, outdir: str) -> str:
     the orifice law of the damping orifice in parallel with the internal leakage (eq 3.9)."""
     import math
 
-    from hydro_env import simulate
     plt = _plt()
     os.makedirs(outdir, exist_ok=True)
     v_meas, f_meas = [], []

@@ -22,7 +22,17 @@ import sys
 import time
 import warnings
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import hydro_env
+from hydro_env.env import flight_steps
+from hydro_env.scenarios import Scenario, ScenarioGenerator
+from monitors.base import KeepMonitor
+from monitors.registry import make_monitor
+
+from .flights import KEEP, fly_scenarios
+from .suites import SUITES, suite_hash, suite_scenarios
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FORMATS = ("hdf5", "arrow")
 CHUNK_FLIGHTS = 64
 _VERSIONED = ("numpy", "numba", "gymnasium", "minari", "h5py", "pyarrow")
@@ -62,9 +72,7 @@ def package_versions() -> dict:
 def scenarios_for(suite: str | None, n: int | None, seed: int = 0) -> tuple[list, str]:
     """The flights to record and their name: a benchmark suite (its first ``n`` with ``n``), or
     ``n`` scenarios of the default generator from seed ``seed`` on."""
-    from hydro_env.scenarios import ScenarioGenerator
 
-    from .benchmark import SUITES, suite_scenarios
     if n is not None and not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 1_000_000):
         raise ValueError(f"--n must be an integer in [1, 1000000], got {n!r}")
     if suite is not None:
@@ -87,12 +95,9 @@ def default_id(monitor: str, name: str) -> str:
 def damaging_labels(scenarios) -> list[int]:
     """Per scenario: 1 if its OMF spends the budget when nobody passivates (the benchmark's "keep"
     reference, flown here), 0 if not or healthy."""
-    from hydro_env.env import ElevatorOMFEnv
-    from monitors.base import KeepMonitor
 
-    from .benchmark import fly
-    env, keep = ElevatorOMFEnv(), KeepMonitor()
-    return [0 if sc.omf is None else int(fly(keep, sc, env)["structure_spent"]) for sc in scenarios]
+    rows = fly_scenarios({KEEP: KeepMonitor()}, scenarios)
+    return [int(r["damaging"]) for r in rows]
 
 
 def fly_episode(env, monitor, scenario, damaging: int | None = None, episode_id: int | None = None):
@@ -130,15 +135,12 @@ def make_env(scenarios):
     """The env the flights are recorded in: the registered one, its TimeLimit long enough for the longest."""
     import gymnasium as gym
 
-    import hydro_env
-    from hydro_env.env import flight_steps
     longest = max(flight_steps(sc.duration_s) for sc in scenarios)
     return gym.make(hydro_env.ENV_ID, max_episode_steps=max(longest, hydro_env.MAX_EPISODE_STEPS))
 
 
 def card(dataset_id: str, monitor: str, suite_name: str, scenarios, env, data_format: str, command: str,
          reference: bool) -> str:
-    from .benchmark import suite_hash
     n_omf = sum(sc.omf is not None for sc in scenarios)
     fields = {
         "dataset_id": dataset_id, "monitor": monitor, "suite": suite_name, "suite_hash": suite_hash(scenarios),
@@ -177,13 +179,12 @@ def record(monitor: str, scenarios, dataset_id: str, data_format: str = "hdf5", 
             raise ValueError(f"dataset {dataset_id!r} exists in {os.environ.get('MINARI_DATASETS_PATH', '~/.minari')}"
                              "; pass --force to replace it")
         minari.delete_dataset(dataset_id)
-    from .benchmark import make_monitor
     mon = make_monitor(monitor)
     t0 = time.perf_counter()
     labels = damaging_labels(scenarios) if reference else [None] * len(scenarios)
     t1 = time.perf_counter()
     env = make_env(scenarios)
-    command = command or f"evaluate.datasets.record({monitor!r}, <{len(scenarios)} scenarios of {suite_name}>, ...)"
+    command = command or f"evaluate.benchmark.datasets.record({monitor!r}, <{len(scenarios)} scenarios of {suite_name}>, ...)"
     ds, t_write, steps = None, 0.0, 0
     warnings.filterwarnings("ignore", message=r"`(author|author_email|code_permalink|eval_env)` is set to None",
                             category=UserWarning)  # the card names the code commit; eval env = this env
@@ -213,7 +214,6 @@ def gymnasium_version() -> str:
 
 def episode_scenario(dataset, episode_index: int):
     """The Scenario of a stored episode (from its reset options)."""
-    from hydro_env.scenarios import Scenario
     meta = next(iter(dataset.storage.get_episode_metadata([episode_index])))
     opts = meta.get("options") or {}
     sc = opts.get("scenario")
@@ -241,7 +241,6 @@ def replay(dataset, episode_index: int, env=None):
 def measure_overhead(monitor: str, scenarios, data_format: str, out_dir: str, repeats: int = 3) -> dict:
     """Wall time of the same flights in the plain registered env and recorded (kept in lists and
     written), alternated (plain, recorded, plain, recorded) to share the machine's load; size on disk."""
-    from .benchmark import make_monitor
     mon = make_monitor(monitor)
     env = make_env(scenarios)
     plain, rec, write, sizes = [], [], [], []

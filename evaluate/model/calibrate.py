@@ -23,6 +23,7 @@ import numpy as np
 from hydro_env import PlantParameters, thesis_nominal
 
 from .validate import FR_FREQS_HZ, ROWS, closed_loop_response, run_step
+from ..outputs import atomic_write_json, check_output_path
 
 TARGETS = {"STEP_P15_TR": 0.299, "STEP_P15_TD": 0.221, "STEP_M25_TR": 0.500, "STEP_M25_TD": 0.348,
            "FR_BW": 7.3, "FR_GM": 14.34, "FR_PM": 103.9}
@@ -66,7 +67,6 @@ def fitted_rows(form: str, gains, jobs: int | None = None) -> list[dict]:
 
 
 def main(json_path: str | None = None, jobs: int | None = None, force: bool = False) -> int:
-    from .outputs import atomic_write_json, check_output_path
     if json_path:
         check_output_path(json_path, force, "--json")
     t0 = time.perf_counter()

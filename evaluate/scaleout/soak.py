@@ -28,7 +28,16 @@ import traceback
 
 import numpy as np
 
-from .outputs import atomic_write_json
+import monitors
+from hydro_env.checks import integer, number
+from hydro_env.env import ElevatorOMFEnv
+from hydro_env.scenarios import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, ScenarioGenerator
+from hydro_env.simulate import PlantDivergedError
+from monitors.registry import make_monitor
+
+from ..outputs import atomic_write_json
+from .backends import check_backend, get_backend
+
 
 SOAK_VERSION = 1
 MAX_TOLERANCE_SCALE = 4.0
@@ -39,7 +48,6 @@ SETTINGS = ("n_flights", "seed", "duration_s", "shard_size", "version")
 
 
 def actors() -> list[str]:
-    import monitors
     return ["random", "keep", *sorted(monitors.BUILTIN)]
 
 
@@ -50,7 +58,6 @@ def _seed(seed: int, *parts) -> int:
 
 def flight(settings: dict, i: int):
     """(Scenario, actor name, tolerance scale, random-action probability) of soak flight ``i``."""
-    from hydro_env.scenarios import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, ScenarioGenerator
     rng = np.random.default_rng(_seed(settings["seed"], i))
     scale = float(rng.uniform(0.0, MAX_TOLERANCE_SCALE))
     lo = ScenarioGenerator().amplitude_ranges
@@ -82,9 +89,6 @@ class _RandomActor:
 
 def fly_one(settings: dict, i: int, env=None, monitors_by_name: dict | None = None) -> dict:
     """Fly soak flight ``i``; its record (never raises for a failure of the flight itself)."""
-    from hydro_env.env import ElevatorOMFEnv
-    from hydro_env.simulate import PlantDivergedError
-    from .benchmark import make_monitor
     t0 = time.process_time()
     sc, actor, scale, p_act = flight(settings, i)
     omf = sc.omf
@@ -137,7 +141,6 @@ def fly_one(settings: dict, i: int, env=None, monitors_by_name: dict | None = No
 def run_soak_shard(args) -> list[dict]:
     """Worker: the records of shard ``k``."""
     settings, k = args
-    from hydro_env.env import ElevatorOMFEnv
     env, mons = ElevatorOMFEnv(), {}
     lo, hi = k * settings["shard_size"], min((k + 1) * settings["shard_size"], settings["n_flights"])
     out = []
@@ -154,7 +157,6 @@ def _shard_path(out_dir: str, k: int) -> str:
 
 
 def make_settings(n_flights: int, seed: int = 0, duration_s: float = 10.0, shard_size: int = 50) -> dict:
-    from hydro_env.checks import integer, number
     return {"n_flights": integer("soak n_flights (--n)", n_flights, 1, MAX_SOAK_FLIGHTS),
             "seed": integer("soak seed (--seed)", seed, 0, 2 ** 63 - 1),
             "duration_s": number("soak duration_s (--duration-s)", duration_s, 0.1, 3600.0),
@@ -186,7 +188,6 @@ def run_soak(out_dir: str, settings: dict, backend: str = "local", jobs: int | N
              address: str | None = None, max_shards: int | None = None, progress: bool = False) -> dict:
     """Run or resume a soak into ``out_dir``; the summary once every shard exists."""
     import json
-    from .backends import check_backend, get_backend
     check_backend(backend)
     os.makedirs(os.path.join(out_dir, "shards"), exist_ok=True)
     man_path = os.path.join(out_dir, "soak.json")

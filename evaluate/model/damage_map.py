@@ -1,7 +1,7 @@
 """Damage map: where each OMF type becomes damaging at the surface fixture lug (docs/damage_map.md).
 
 The thesis (4.3.1, Run_EF.m) sweeps one case, an electrical "solid" OMF of 100 mA square on
-actuator 1. This module runs the same sweep (``evaluate.omf.run_sweep``: actuator 1, command 0,
+actuator 1. This module runs the same sweep (``evaluate.model.omf_sweeps.run_sweep``: actuator 1, command 0,
 no load, steady-state per-period peaks) for
 
 * electrical_solid, 100 mA square (the thesis case, for reference);
@@ -15,7 +15,7 @@ on a log-spaced frequency grid (denser around the coupled resonance). At each po
 that cycle rate (``allowable_stresses``: 10 % of life per 1-hour flight, scatter factor 4). A
 ratio above 1 is "damaging"; ``bands_above`` gives the frequency bands.
 
-Run: ``PYTHONPATH=. python -c "from evaluate.damage_map import main; main()"`` (from the repo root).
+Run: ``PYTHONPATH=. python -c "from evaluate.model.damage_map import main; main()"`` (from the repo root).
 """
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ import numpy as np
 from hydro_env import calibrated
 from hydro_env import fatigue as F
 
-from .omf import bands_above, lug_ratio, rod_ratio, run_sweep, sweep_point
+from .omf_sweeps import bands_above, lug_ratio, rod_ratio, run_sweep, sweep_point
+from ..outputs import atomic_write_json, check_output_dir, check_output_path
 
 
 def default_freqs() -> np.ndarray:
@@ -353,7 +354,6 @@ def plot_map(m: dict, out_dir: str) -> list[str]:
 
 def main(out_dir="docs/figures", json_path=None, jobs=None, progress=True, force=False) -> int:
     """Run the map, print the tables, write the figures (and the numbers as JSON if asked)."""
-    from .outputs import atomic_write_json, check_output_dir, check_output_path
     if json_path:
         check_output_path(json_path, force, "--json")
     if out_dir:

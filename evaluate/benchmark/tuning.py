@@ -2,17 +2,13 @@
 
 Two entry points:
 
-``PYTHONPATH=. python -m monitors.tune [n_scenarios] [jobs]`` (defaults 24 and 2: ~2-4 min on 2
-cores). For each monitor and each value of its swept threshold it flies
-``ScenarioGenerator().suite("dev", n)`` and prints, over the flights:
+``python -m evaluate.benchmark.tuning [n_scenarios] [jobs]`` (defaults 24 and 2: ~2-4 min on 2
+cores). For each monitor and each value of its swept threshold it flies the first ``n`` dev
+scenarios with the keep reference (evaluate.benchmark.flights) and prints their leaderboard row
+(evaluate.benchmark.scoring): false, early and wrong-lane passivations, damaging OMFs caught, all
+OMFs detected, flights whose budget was spent, the median latency in OMF periods.
 
-* ``false``: flights with a false passivation (a lane passivated on a healthy flight, before the
-  onset, or the wrong lane);
-* ``det``: OMF flights where the failed lane was passivated (correct isolation);
-* ``spent``: flights whose fatigue budget was spent (budget_used >= 1);
-* ``late``: median detection delay after the onset (s).
-
-``PYTHONPATH=. python -m monitors.tune fusion [n_scenarios] [jobs]`` (defaults 400 and 2: ~4 min
+``python -m evaluate.benchmark.tuning fusion [n_scenarios] [jobs]`` (defaults 400 and 2: ~4 min
 of recording on 2 cores, then seconds per setting) tunes ``fusion`` by *replay*: every dev flight
 is flown once with the "keep" reference (never passivate) and its observations recorded; a monitor
 replayed on them sees exactly what it would see in its own flight up to its first passivation,
@@ -30,11 +26,24 @@ name. Confirm a choice with the real benchmark,
 """
 from __future__ import annotations
 
+import inspect
+import math
 import sys
 import time
 from multiprocessing import Pool, get_context
 
 import numpy as np
+
+from hydro_env.env import ElevatorOMFEnv
+from hydro_env.outcome import flight_outcome
+from hydro_env.scenarios import Scenario, ScenarioGenerator
+from monitors import BUILTIN
+from monitors.base import DELTA_P, frames
+from monitors.fusion import FusionMonitor
+
+from .flights import damaging_seeds, fly_scenarios
+from .scoring import leaderboard_row
+from .suites import suite_scenarios
 
 SWEEPS = {
     "residual": ("threshold_in", (0.05, 0.1, 0.15)),
@@ -44,7 +53,7 @@ SWEEPS = {
     "fusion": ("fight_threshold_lbf", (1500.0, 2000.0, 2500.0)),
 }
 
-# the replayed sweep of ``fusion`` (``python -m monitors.tune fusion``): one parameter at a time
+# the replayed sweep of ``fusion`` (``python -m evaluate.benchmark.tuning fusion``): one parameter at a time
 FUSION_SWEEPS = {
     "fight_threshold_lbf": (1500.0, 2000.0, 2500.0, 3000.0),
     "stall_threshold_lbf": (0.0, 3000.0, 4000.0, 5000.0),
@@ -54,54 +63,37 @@ FUSION_SWEEPS = {
 }
 
 
-def fly(args):
-    name, kwargs, scenario = args
-    from hydro_env.env import ElevatorOMFEnv
-    import monitors
-    mon = monitors.BUILTIN[name](**kwargs)
-    env = ElevatorOMFEnv()
-    obs, info = env.reset(options={"scenario": scenario})
-    mon.reset(scenario.seed)
-    while True:
-        obs, r, term, trunc, info = env.step(mon.act(obs))
-        if term or trunc:
-            break
-    passivated = info["passivated_1"] or info["passivated_2"]
-    omf = scenario.omf is not None
-    false = passivated and not info["correct_isolation"]
-    det = omf and bool(info["correct_isolation"])
-    t_det = info["detection_time_s"]  # +inf: not passivated after the onset
-    delay = t_det - info["omf_onset_s"] if det and np.isfinite(t_det) else np.nan
-    return false, det, info["budget_used"] >= 1.0, delay, omf
+def _sweep_point(args):
+    name, kwargs, scen_dicts, damaging = args
+    mon = BUILTIN[name](**kwargs)
+    return fly_scenarios({name: mon}, (Scenario.from_dict(d) for d in scen_dicts), damaging_seeds=damaging)
 
 
 def main(n: int = 24, jobs: int = 2, sweeps=None) -> dict:
-    from hydro_env.scenarios import ScenarioGenerator
-    scenarios = ScenarioGenerator().suite("dev", n)
+    scenarios = suite_scenarios("dev", n)
     n_omf = sum(s.omf is not None for s in scenarios)
     print(f"dev suite: {n} flights, {n_omf} with an OMF")
-    out = {}
     t0 = time.time()
-    sweeps = sweeps or SWEEPS
+    damaging = damaging_seeds(scenarios, jobs=jobs)
+    chunks = [[s.to_dict() for s in scenarios[j::jobs]] for j in range(jobs)]
+    out = {}
     with Pool(jobs) as pool:
-        for name, (param, values) in sweeps.items():
+        for name, (param, values) in (sweeps or SWEEPS).items():
             for v in values:
-                res = pool.map(fly, [(name, {param: v}, s) for s in scenarios])
-                false = sum(r[0] for r in res)
-                det = sum(r[1] for r in res)
-                spent = sum(r[2] for r in res)
-                delays = [r[3] for r in res if not np.isnan(r[3])]
-                late = float(np.median(delays)) if delays else float("nan")
-                out[(name, param, v)] = dict(false=false, det=det, omf=n_omf, spent=spent, late=late)
-                print(f"{name:15s} {param}={v!s:14s} false={false:2d} det={det:2d}/{n_omf} spent={spent:2d} "
-                      f"late={late:.2f}s  ({time.time() - t0:.0f} s)", flush=True)
+                parts = pool.map(_sweep_point, [(name, {param: v}, c, damaging) for c in chunks if c])
+                row = leaderboard_row(o for part in parts for o in part)
+                out[(name, param, v)] = row
+                print(f"{name:15s} {param}={v!s:14s} false={row['false_passivations']:2d} "
+                      f"early={row['early_passivations']:2d} wrong={row['wrong_lane']:2d} "
+                      f"caught={row['damaging_detected']}/{row['damaging_total']} "
+                      f"det={row['omf_detected']:2d}/{n_omf} latency={row['latency_periods_median']:.2f} periods "
+                      f"({time.time() - t0:.0f} s)", flush=True)
     return out
 
 
 # ------------------------------------------------------------------ replay of recorded keep flights
 def record_flight(scenario) -> dict:
     """Fly ``scenario`` with "keep" and record every observation, the budget used and the time."""
-    from hydro_env.env import ElevatorOMFEnv
     env = ElevatorOMFEnv()
     obs, info = env.reset(options={"scenario": scenario})
     o, b, t = [obs], [info["budget_used"]], [info["time_s"]]
@@ -120,7 +112,6 @@ def record(n: int = 400, jobs: int = 2, suite: str = "dev") -> list[dict]:
     """Keep-flight recordings of ``ScenarioGenerator().suite(suite, n)`` (``suite`` "test" refused)."""
     if suite == "test":
         raise ValueError("never tune on the test suite")
-    from hydro_env.scenarios import ScenarioGenerator
     scenarios = ScenarioGenerator().suite(suite, n)
     if jobs > 1:
         with Pool(jobs) as pool:
@@ -129,7 +120,9 @@ def record(n: int = 400, jobs: int = 2, suite: str = "dev") -> list[dict]:
 
 
 def replay_outcome(monitor, rec: dict) -> dict:
-    """The monitor on a recorded keep flight, up to its first passivation (exact until then)."""
+    """The monitor on a recorded keep flight, up to its first passivation (exact until then): its
+    outcome record (hydro_env.outcome), the budget used being the keep flight's at that passivation
+    (at its end if none), labelled ``damaging`` from the keep flight."""
     monitor.reset(rec["seed"])
     k, a = None, 0
     for i, obs in enumerate(rec["obs"]):
@@ -138,18 +131,13 @@ def replay_outcome(monitor, rec: dict) -> dict:
             k = i
             break
     omf, t, b = rec["omf"], rec["t"], rec["budget"]
-    out = {"seed": rec["seed"], "kind": None if omf is None else omf["kind"], "action": a,
-           "time_s": None if k is None else float(t[k]), "damaging": omf is not None and bool(b[-1] >= 1.0),
-           "false": omf is None and a != 0, "wrong": False, "early": False, "detected": False, "caught": False,
-           "latency_periods": float("nan")}
-    if omf is not None and a:
-        right = a == omf["lane"]
-        out["wrong"] = not right
-        out["early"] = right and t[k] < omf["onset_s"]
-        out["detected"] = right and t[k] >= omf["onset_s"]
-        out["caught"] = out["detected"] and out["damaging"] and bool(b[k] < 1.0)
-        if out["detected"] and omf["kind"] != "spring_rupture":
-            out["latency_periods"] = float((t[k] - omf["onset_s"]) * omf["frequency_hz"])
+    passivated_at = tuple(float(t[k]) if a == lane else None for lane in (1, 2))
+    healthy = omf is None
+    out = flight_outcome(rec["seed"], None if healthy else omf["kind"], 0 if healthy else omf["lane"],
+                         math.inf if healthy else omf["onset_s"], 0.0 if healthy else omf["frequency_hz"],
+                         0.0 if healthy else omf["amplitude"], passivated_at, float(b[-1] if k is None else b[k]),
+                         float(t[-1]))
+    out["damaging"] = bool(not healthy and b[-1] >= 1.0)
     return out
 
 
@@ -158,13 +146,13 @@ _RECORDS: list[dict] = []
 
 def _replay_chunk(args):
     name, kwargs, idx = args
-    import monitors
-    mon = monitors.BUILTIN[name](**kwargs)
+    mon = BUILTIN[name](**kwargs)
     return [replay_outcome(mon, _RECORDS[i]) for i in idx]
 
 
 def replay(name: str, kwargs: dict, records: list[dict], jobs: int = 2) -> dict:
-    """Replay the built-in monitor ``name(**kwargs)`` on ``records``; the summary counts."""
+    """Replay the built-in monitor ``name(**kwargs)`` on ``records``: the leaderboard row of its
+    outcomes (evaluate.benchmark.scoring), with the records under ``outcomes``."""
     global _RECORDS
     _RECORDS = records
     idx = list(range(len(records)))
@@ -174,12 +162,7 @@ def replay(name: str, kwargs: dict, records: list[dict], jobs: int = 2) -> dict:
             res = [r for part in pool.map(_replay_chunk, chunks) for r in part]
     else:
         res = _replay_chunk(chunks[0])
-    lat = [r["latency_periods"] for r in res if not np.isnan(r["latency_periods"])]
-    return {"false": sum(r["false"] for r in res), "early": sum(r["early"] for r in res),
-            "wrong": sum(r["wrong"] for r in res), "caught": sum(r["caught"] for r in res),
-            "damaging": sum(r["damaging"] for r in res), "detected": sum(r["detected"] for r in res),
-            "omf": sum(r["kind"] is not None for r in res),
-            "latency_periods_median": float(np.median(lat)) if lat else float("nan"), "outcomes": res}
+    return {**leaderboard_row(res), "outcomes": res}
 
 
 def fusion_statistics(rec: dict, **kwargs) -> dict:
@@ -187,8 +170,6 @@ def fusion_statistics(rec: dict, **kwargs) -> dict:
     largest raw |F_ff| held for ``stall_persist_s`` and the largest |vote| held for ``vote_persist_s``
     (after 0.3 s on a healthy flight; after the onset and before the budget is spent, less 0.15 s,
     on an OMF flight)."""
-    from .base import DELTA_P, frames
-    from .fusion import FusionMonitor
     kw = dict(kwargs, fight_threshold_lbf=np.inf, vote_threshold=np.inf, stall_threshold_lbf=0.0,
               residual_crossings=0)
     mon = FusionMonitor(**kw)
@@ -239,15 +220,14 @@ def tune_fusion(n: int = 400, jobs: int = 2, sweeps=None) -> dict:
     out = {"healthy_fight_max": top[0] if top else float("nan"), "healthy_vote_max": vtop[0] if vtop else float("nan"),
            "healthy_stall_max": stop[0] if stop else float("nan"),
            "damaging_fight_min": low[0][0] if low else float("nan")}
-    from .fusion import FusionMonitor
-    import inspect
     defaults = {k: p.default for k, p in inspect.signature(FusionMonitor).parameters.items()}
     for param, values in (sweeps or FUSION_SWEEPS).items():
         for v in values:
             s = replay("fusion", {param: v}, records, jobs)
             mark = "*" if (np.allclose(v, defaults[param]) if np.ndim(v) else v == defaults[param]) else " "
-            print(f"fusion {param}={v!s:18s}{mark} false={s['false']} early={s['early']} wrong={s['wrong']} "
-                  f"caught={s['caught']}/{s['damaging']} detected={s['detected']}/{s['omf']} "
+            print(f"fusion {param}={v!s:18s}{mark} false={s['false_passivations']} early={s['early_passivations']} "
+                  f"wrong={s['wrong_lane']} caught={s['damaging_detected']}/{s['damaging_total']} "
+                  f"detected={s['omf_detected']}/{s['omf_total']} "
                   f"latency={s['latency_periods_median']:.2f} periods", flush=True)
             out[(param, v)] = {k: x for k, x in s.items() if k != "outcomes"}
     print(f"({time.time() - t0:.0f} s; * = default)")

@@ -21,8 +21,15 @@ import numpy as np
 
 from hydro_env import PlantParameters, calibrated
 from hydro_env import fatigue as F
+from hydro_env.checks import number
+from hydro_env.env import ElevatorOMFEnv
 from hydro_env.plant import kernel as K
 from hydro_env.plant import layout as L
+from hydro_env.vector_env import ElevatorOMFVectorEnv
+
+from .model.omf_sweeps import run_sweep
+from .outputs import atomic_write_json, check_output_path
+
 
 _START_SNIPPET = (
     "import time; t=time.perf_counter(); import hydro_env; "
@@ -68,7 +75,6 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3,
 
 
 def _make_single_env():
-    from hydro_env.env import ElevatorOMFEnv
     return ElevatorOMFEnv()
 
 
@@ -76,8 +82,6 @@ def env_speed(steps: int = 1000, num_envs: int = 64, subproc_envs: int = 8, repe
     """Simulated seconds per wall second through the Python APIs at the default decision period:
     the single env (one core), the native batch (num_envs, all cores), SB3's SubprocVecEnv over
     single envs (subproc_envs worker processes), all with action 0 (keep)."""
-    from hydro_env.env import ElevatorOMFEnv
-    from hydro_env.vector_env import ElevatorOMFVectorEnv
     out = {}
     env = ElevatorOMFEnv()
     dt_step = env.decision_frames * env.batch.frame_s
@@ -140,7 +144,6 @@ def run(seconds: float = 5.0) -> dict:
     fat = plant_speed(params, seconds, fatigue=True)
     res["plant_with_fatigue_ns_per_substep"] = fat["plant_ns_per_substep"]
     res["realtime_factor_with_fatigue"] = fat["realtime_factor"]
-    from .omf import run_sweep
     t0 = time.perf_counter()
     run_sweep(params.values, progress=False)
     res["omf_sweep_208_freqs_s"] = time.perf_counter() - t0
@@ -158,8 +161,6 @@ def run(seconds: float = 5.0) -> dict:
 
 
 def main(json_path: str | None = None, seconds: float = 5.0, force: bool = False) -> int:
-    from hydro_env.checks import number
-    from .outputs import atomic_write_json, check_output_path
     seconds = number("--seconds (simulated seconds per measurement)", seconds, 0.1, 3600.0)
     if json_path:
         check_output_path(json_path, force, "--json")

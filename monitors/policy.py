@@ -11,7 +11,7 @@ Loading executes nothing from the files (docs/security.md): the zip is read here
 ``load`` (whose ``data`` entries marked ``:serialized:`` are cloudpickled objects, i.e. code): the
 policy is rebuilt from config.yml, the weights come from ``policy.pth`` through
 ``torch.load(weights_only=True)`` and the statistics are JSON. A legacy ``vecnormalize.pkl`` (a
-pickle) is refused; :func:`convert_legacy_norm_stats` turns one into JSON, for trusted files only.
+pickle) is refused; ``train.model_io.convert_legacy_norm_stats`` turns one into JSON, for trusted files only.
 
 The benchmark flies every policy in the default ``HydroOMF/ElevatorOMF-v0`` (10 frames a step, a
 10-frame window). A policy trained with a longer ``window_frames`` sees exactly the observation its
@@ -30,20 +30,14 @@ import os
 
 import numpy as np
 
+from hydro_env.checks import number
+
+from .features import make_features, n_features
+from .policy_format import ALGO_CLASSES, CUSTOM_POLICIES, algo_kwargs, read_config
+
 N_FEATURES = 9  # hydro_env.env_core.N_FEATURES (not imported: keeps this module light)
 BENCH_DECISION_FRAMES = 10  # the default ElevatorOMFEnv the benchmark flies
 BENCH_WINDOW_FRAMES = 10
-ALGO_CLASSES = {"ppo": ("stable_baselines3", "PPO"), "recurrent-ppo": ("sb3_contrib", "RecurrentPPO"),
-                "dqn": ("stable_baselines3", "DQN")}
-
-
-def _read_config(path: str) -> dict | None:
-    if not os.path.exists(path):
-        return None
-    import yaml
-    with open(path) as fh:
-        cfg = yaml.safe_load(fh)
-    return cfg if isinstance(cfg, dict) else None
 
 
 NORM_STATS_FILE = "vecnormalize.json"
@@ -89,7 +83,7 @@ def observation_size(cfg: dict) -> int:
     ek = cfg.get("env_kwargs") or {}
     n = int(ek.get("window_frames", BENCH_WINDOW_FRAMES)) * N_FEATURES
     if cfg.get("features"):
-        n += _n_extra(cfg["features"])
+        n += n_features(cfg["features"])
     return n * int(cfg.get("frame_stack", 1) or 1)
 
 
@@ -103,7 +97,6 @@ def load_model(path: str, cfg: dict):
         raise ValueError(f"{path!r}: config.yml algo = {algo!r}; allowed: {sorted(ALGO_CLASSES)}")
     mod, name = ALGO_CLASSES[algo]
     cls = getattr(__import__(mod, fromlist=[name]), name)
-    from train import config as TC
     data, state = read_sb3_zip(path)
     n_obs = observation_size(cfg)
     saved = (data.get("observation_space") or {}).get("_shape")
@@ -111,13 +104,13 @@ def load_model(path: str, cfg: dict):
         raise ValueError(f"{path!r}: the model takes observations of shape {saved}, its config.yml gives [{n_obs}] "
                          f"(window_frames, features, frame_stack): config.yml does not belong to this model")
     policy = cfg.get("policy") or ("MlpLstmPolicy" if algo == "recurrent-ppo" else "MlpPolicy")
-    if policy in TC.CUSTOM_POLICIES:
-        from train.policies import CUSTOM_POLICIES
-        policy = CUSTOM_POLICIES[policy]
+    if policy in CUSTOM_POLICIES:
+        from .policy_nets import CUSTOM_POLICIES as CLASSES  # torch: loaded with the policy only
+        policy = CLASSES[policy]
     elif policy not in cls.policy_aliases:
         raise ValueError(f"{path!r}: config.yml policy = {policy!r}; allowed for {name}: "
-                         f"{sorted(cls.policy_aliases) + sorted(TC.CUSTOM_POLICIES)}")
-    kw = TC.algo_kwargs(cfg)
+                         f"{sorted(cls.policy_aliases) + sorted(CUSTOM_POLICIES)}")
+    kw = algo_kwargs(cfg)
     if algo == "dqn":
         kw["buffer_size"] = 1  # inference: no replay memory
     try:
@@ -142,24 +135,8 @@ class RunningStats:
         self.mean, self.var, self.count = np.asarray(mean, np.float64), np.asarray(var, np.float64), float(count)
 
 
-def norm_stats_dict(vn) -> dict:
-    """The statistics and settings of a VecNormalize (what its pickle would hold) as plain data."""
-    def rms(r):
-        return {"mean": np.asarray(r.mean, np.float64).tolist(), "var": np.asarray(r.var, np.float64).tolist(),
-                "count": float(r.count)}
-    return {"format": NORM_STATS_FORMAT, "norm_obs": bool(vn.norm_obs), "norm_reward": bool(vn.norm_reward),
-            "clip_obs": float(vn.clip_obs), "clip_reward": float(vn.clip_reward), "gamma": float(vn.gamma),
-            "epsilon": float(vn.epsilon), "obs_rms": rms(vn.obs_rms), "ret_rms": rms(vn.ret_rms)}
-
-
-def save_norm_stats(vn, path: str) -> str:
-    """``vn``'s statistics as JSON at ``path`` (atomically; floats round-trip exactly)."""
-    from .outputs import atomic_write_json
-    return atomic_write_json(path, norm_stats_dict(vn), indent=None)
-
-
 def load_norm_stats(path: str) -> dict:
-    """The statistics of :func:`save_norm_stats` (``obs_rms`` / ``ret_rms`` as :class:`RunningStats`),
+    """The statistics of ``train.model_io.save_norm_stats`` (``obs_rms`` / ``ret_rms`` as :class:`RunningStats`),
     checked: finite, variances >= 0, matching lengths; ValueError naming what is wrong."""
     try:
         with open(path) as fh:
@@ -168,7 +145,6 @@ def load_norm_stats(path: str) -> dict:
         raise ValueError(f"normalisation statistics {path!r}: not readable JSON ({exc})") from None
     if not isinstance(d, dict) or d.get("format") != NORM_STATS_FORMAT:
         raise ValueError(f"{path!r} is not a {NORM_STATS_FORMAT!r} statistics file")
-    from hydro_env.checks import number
     out = {"norm_obs": d.get("norm_obs"), "norm_reward": d.get("norm_reward")}
     for k in ("norm_obs", "norm_reward"):
         if not isinstance(out[k], bool):
@@ -189,37 +165,6 @@ def load_norm_stats(path: str) -> dict:
     return out
 
 
-def apply_norm_stats(vn, stats: dict) -> None:
-    """Put :func:`load_norm_stats` statistics into a VecNormalize (a resumed training run)."""
-    vn.norm_obs, vn.norm_reward = stats["norm_obs"], stats["norm_reward"]
-    vn.clip_obs, vn.clip_reward, vn.gamma, vn.epsilon = (stats[k] for k in ("clip_obs", "clip_reward", "gamma",
-                                                                               "epsilon"))
-    for k in ("obs_rms", "ret_rms"):
-        r = getattr(vn, k)
-        if np.shape(r.mean) != stats[k].mean.shape:
-            raise ValueError(f"{k}: statistics of shape {stats[k].mean.shape}, the env's are {np.shape(r.mean)}")
-        r.mean, r.var, r.count = stats[k].mean.copy(), stats[k].var.copy(), stats[k].count
-
-
-def convert_legacy_norm_stats(pkl_path: str, json_path: str | None = None, trusted: bool = False) -> str:
-    """Rewrite a legacy ``vecnormalize.pkl`` as ``vecnormalize.json`` (beside it by default).
-    Unpickling runs whatever code the file holds: trusted files only (``trusted=True``)."""
-    if not trusted:
-        raise ValueError(f"{pkl_path!r} is a pickle: reading it can run arbitrary code. Convert it only if you "
-                         f"trust the file: trusted=True (python -m train.export --convert-stats FILE "
-                         f"--trusted-pickle)")
-    import pickle
-    with open(pkl_path, "rb") as fh:
-        vn = pickle.load(fh)  # noqa: S301 - trusted files only, explicitly asked for
-    json_path = json_path or os.path.join(os.path.dirname(os.path.abspath(pkl_path)), NORM_STATS_FILE)
-    return save_norm_stats(vn, json_path)
-
-
-def _n_extra(features: str | None) -> int:
-    from train.features import n_features
-    return n_features(features)
-
-
 class ObservationAdapter:
     """Turns the benchmark env's observations into the ones a policy was trained on (window, VecNormalize,
     frame stack), step by step; ``reset()`` at every flight."""
@@ -235,8 +180,7 @@ class ObservationAdapter:
         self.obs_rms, self.clip_obs, self.epsilon = obs_rms, float(clip_obs), float(epsilon)
         self.features = features or None
         self._feat = None
-        if self.features is not None:  # train/features.py: the training wrapper's computation, one plant
-            from train.features import make_features
+        if self.features is not None:  # monitors/features.py: the training wrapper's computation, one plant
             self._feat = make_features(self.features, 1, self.decision_frames)
         self.reset()
 
@@ -246,7 +190,7 @@ class ObservationAdapter:
 
     @property
     def n_extra(self) -> int:
-        return 0 if self._feat is None else _n_extra(self.features)
+        return 0 if self._feat is None else n_features(self.features)
 
     def reset(self):
         self._frames = None
@@ -292,7 +236,7 @@ class PolicyMonitor:
         import torch
         # one observation per call: threads only contend with the benchmark's other worker processes
         torch.set_num_threads(1)
-        cfg = _read_config(os.path.join(folder, "config.yml"))
+        cfg = read_config(os.path.join(folder, "config.yml"))
         if cfg is None:
             raise ValueError(f"policy {path!r}: no config.yml beside it (the resolved training config the policy is "
                              f"rebuilt from; python -m train writes it next to every model.zip)")

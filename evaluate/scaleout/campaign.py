@@ -28,6 +28,8 @@ the benchmark metrics (docs/benchmark.md) per monitor, over all flights and per 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -35,18 +37,25 @@ import os
 import re
 import sys
 import time
-from array import array
 from typing import Any, Mapping
 
 import numpy as np
 
 from hydro_env.checks import integer, number
+from hydro_env.env import ElevatorOMFEnv
+from hydro_env.scenarios import (MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, WAVEFORMS, Scenario,
+                                 ScenarioGenerator)
+from monitors.registry import build_monitor, check_monitor_spec, monitor_specs
 
-from .outputs import atomic_write_csv, atomic_write_json
+from ..benchmark.flights import fly_scenarios
+from ..benchmark.scoring import Tally
+from ..benchmark.suites import SUITES, suite_scenarios
+from ..outputs import atomic_write_csv, atomic_write_json, check_output_dir
+from .backends import check_backend, get_backend
 
-CAMPAIGN_KINDS = ("grid", "monte_carlo")
+CAMPAIGN_KINDS = ("grid", "monte_carlo", "suite")
 FORMATS = ("csv", "parquet")
-SPEC_KEYS = ("name", "description", "kind", "monitors", "seed", "shard_size", "format", "flight", "conditions",
+SPEC_KEYS = ("name", "description", "kind", "suite", "monitors", "seed", "shard_size", "format", "flight", "conditions",
              "grid", "flights", "summary", "execution")
 GRID_KEYS = ("failures", "lanes", "frequencies_hz", "amplitudes", "waveforms", "onsets_s", "phases_rad",
              "tolerance_draws", "healthy_flights")
@@ -113,7 +122,6 @@ def _monitors(x, build: bool = True) -> list[dict]:
     """[{"label", "spec", "params"}], "keep" first. Entries: a name / module:Class / policy:FILE, or
     {name, label, params} with constructor keyword arguments. ``build``: construct each one now
     (fail fast); else only check the names' form (a dry run imports no module:Class, loads no policy)."""
-    from .benchmark import check_monitor_spec, monitor_specs
     if x == "all" or isinstance(x, str):
         x = monitor_specs(x)
     out = [{"label": "keep", "spec": "keep", "params": {}}]
@@ -140,27 +148,7 @@ def _monitors(x, build: bool = True) -> list[dict]:
     return out
 
 
-def build_monitor(entry: Mapping[str, Any]):
-    """A monitor from a normalised entry {"spec", "params"}: make_monitor(spec) without params,
-    else the built-in (or module:Class) constructed with the params as keyword arguments."""
-    from .benchmark import make_monitor, monitor_class
-    spec, params = entry["spec"], dict(entry.get("params") or {})
-    if not params:
-        return make_monitor(spec)
-    if spec.startswith("policy:"):
-        raise ValueError(f"monitor {spec!r}: a saved policy takes no params, got {sorted(params)}")
-    cls = monitor_class(spec)
-    try:
-        return cls(**params)
-    except TypeError as exc:
-        import inspect
-        allowed = [p for p in inspect.signature(cls).parameters if p != "self"]
-        raise ValueError(f"monitor {spec!r}: bad params {sorted(params)} ({exc}); allowed params: {allowed}") from exc
-
-
 def _generator_kwargs(where: str, base: Mapping, over: Mapping) -> dict:
-    from hydro_env.scenarios import ScenarioGenerator
-    import dataclasses
     allowed = [f.name for f in dataclasses.fields(ScenarioGenerator)]
     _check_keys(where, over, allowed)
     kw = {**base, **over}
@@ -220,7 +208,6 @@ def load_spec(source, build_monitors: bool = True) -> dict:
 
 def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
     """Validate a spec and fill its defaults; ValueError naming the key and the allowed values."""
-    from hydro_env.scenarios import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, WAVEFORMS
     _check_keys("campaign", raw, SPEC_KEYS)
     kind = raw.get("kind")
     if kind not in CAMPAIGN_KINDS:
@@ -238,6 +225,17 @@ def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
         "shard_size": _int("campaign.shard_size", raw.get("shard_size", 50), 1, 10 ** 7),
         "format": fmt, "monitors": _monitors(raw.get("monitors", "all"), build_monitors),
     }
+    if kind == "suite":  # a fixed benchmark suite, flown as a campaign: the benchmark's leaderboard per group
+        for k in ("flight", "conditions", "grid", "flights"):
+            if k in raw:
+                raise ValueError(f"campaign.{k} does not apply to kind 'suite' (its flights are the suite's)")
+        suite = raw.get("suite")
+        if suite not in SUITES:
+            raise ValueError(f"campaign.suite = {suite!r} is not allowed; allowed: {list(SUITES)}")
+        spec.update(suite=suite, flight={}, conditions={suite: {}})
+        raw = {**raw, "conditions": {suite: {}}}
+    elif "suite" in raw:
+        raise ValueError("campaign.suite applies to kind 'suite' only")
     flight = raw.get("flight") or {}
     spec["flight"] = _generator_kwargs("campaign.flight", {}, flight)
     conds = raw.get("conditions") or {"default": {}}
@@ -289,7 +287,7 @@ def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
                         "waveforms": waveforms, "onsets_s": onsets, "phases_rad": phases,
                         "tolerance_draws": _int("grid.tolerance_draws", g.get("tolerance_draws", 1), 1),
                         "healthy_flights": _int("grid.healthy_flights", g.get("healthy_flights", 0), 0)}
-    else:
+    elif kind == "monte_carlo":
         if "grid" in raw:
             raise ValueError("campaign.grid applies to kind 'grid'; a monte_carlo campaign has 'flights'")
         if "flights" not in raw:
@@ -305,7 +303,6 @@ def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
     spec["summary"] = {"group_by": group_by}
     ex = raw.get("execution") or {}
     _check_keys("campaign.execution", ex, EXECUTION_KEYS)
-    from .backends import check_backend
     spec["execution"] = {
         "backend": check_backend(ex.get("backend", "local")),
         "jobs": None if ex.get("jobs") is None else _int("execution.jobs", ex["jobs"], 1),
@@ -346,7 +343,10 @@ class _Layout:
         self.blocks: list[tuple] = []  # (start, size, condition, tag, axes)
         self._gens: dict = {}
         n = 0
-        for c in spec["conditions"]:
+        if spec["kind"] == "suite":
+            n = len(_suite(spec["suite"]))
+            self.blocks.append((0, n, spec["suite"], "suite", ()))
+        for c in spec["conditions"] if spec["kind"] != "suite" else ():
             if spec["kind"] == "monte_carlo":
                 self.blocks.append((n, spec["flights"], c, "mc", ()))
                 n += spec["flights"]
@@ -374,7 +374,6 @@ class _Layout:
 
     def _gen(self, c):
         if c not in self._gens:
-            from hydro_env.scenarios import ScenarioGenerator
             self._gens[c] = ScenarioGenerator(**self.spec["conditions"][c])
         return self._gens[c]
 
@@ -396,9 +395,10 @@ class _Layout:
 
     def scenario(self, i: int):
         """(Scenario, condition, draw) of flight ``i``."""
-        from hydro_env.scenarios import Scenario
         c, tag, p = self.locate(i)
         seed0 = self.spec["seed"]
+        if tag == "suite":
+            return _suite(c)[p["draw"]], c, p["draw"]
         if tag == "mc":
             return self._gen(c).sample(derive_seed(seed0, c, "mc", p["draw"])), c, p["draw"]
         if tag == "healthy":
@@ -418,6 +418,11 @@ class _Layout:
             raise ValueError(f"flight {i} (condition {c!r}, {tag}, {p}): {exc}") from exc
 
 
+@functools.lru_cache(maxsize=4)
+def _suite(name: str) -> tuple:
+    return tuple(suite_scenarios(name))
+
+
 def scenarios(spec, start: int = 0, stop: int | None = None) -> list:
     """The campaign's scenarios ``start:stop`` (for inspection; the workers build their own)."""
     spec = load_spec(spec) if not (isinstance(spec, Mapping) and "n_flights" in spec) else spec
@@ -430,10 +435,9 @@ def n_shards(spec: Mapping) -> int:
 
 
 def run_shard(args) -> list[dict]:
-    """Worker: fly shard ``k`` of ``spec``: its records, flight by flight, monitors in spec order."""
+    """Worker: fly shard ``k`` of ``spec``: its records, flight by flight, monitors in spec order
+    (the keep reference first), through evaluate.benchmark.flights.fly_scenarios."""
     spec, k = args
-    from hydro_env.env import ElevatorOMFEnv
-    from .benchmark import fly_all
     lay = _Layout(spec)
     env = ElevatorOMFEnv()
     mons = {m["label"]: build_monitor(m) for m in spec["monitors"]}
@@ -441,14 +445,8 @@ def run_shard(args) -> list[dict]:
     lo, hi = k * spec["shard_size"], min((k + 1) * spec["shard_size"], spec["n_flights"])
     for i in range(lo, hi):
         sc, cond, draw = lay.scenario(i)
-        rows = []
-        for label, r in fly_all(mons, sc, env).items():  # one shared flight until a monitor acts
-            r.update(flight=i, condition=cond, draw=draw, monitor=label,
-                     waveform=None if sc.omf is None else sc.omf["waveform"])
-            rows.append(r)
-        spent = rows[0]["structure_spent"]  # the keep reference comes first
-        for r in rows:
-            r["damaging"] = bool(r["kind"] is not None and spent)
+        for r in fly_scenarios(mons, [sc], env=env):  # one shared flight until a monitor acts
+            r.update(flight=i, condition=cond, draw=draw, waveform=None if sc.omf is None else sc.omf["waveform"])
             out.append({c: r[c] for c in COLUMN_NAMES})
     return out
 
@@ -577,78 +575,6 @@ def read_manifest(out_dir: str) -> dict | None:
 
 
 # ---------------------------------------------------------------------------------------------- summary
-class _Acc:
-    """Mergeable per-(monitor, group) tallies of evaluate.benchmark.metrics()."""
-
-    __slots__ = ("n", "n_omf", "n_healthy", "damaging", "caught", "det", "fp", "early", "wrong", "hours",
-                 "per_flight", "lat_s", "lat_periods", "budget", "small", "small_ok", "liquid_min")
-
-    def __init__(self):
-        self.n = self.n_omf = self.n_healthy = self.damaging = self.caught = self.det = 0
-        self.fp = self.early = self.wrong = 0
-        self.hours = self.per_flight = 0.0
-        self.lat_s, self.lat_periods, self.budget = array("d"), array("d"), array("d")
-        self.small = self.small_ok = 0
-        self.liquid_min = math.inf
-
-    def add(self, o: Mapping) -> None:
-        self.n += 1
-        if o["kind"] is None:
-            self.n_healthy += 1
-            self.hours += o["flight_s"] / 3600.0
-            self.fp += bool(o["false_passivation"])
-            self.per_flight += 0.0 if (o["passivated_1"] or o["passivated_2"]) else 1.0
-            return
-        self.n_omf += 1
-        if o["damaging"]:
-            self.damaging += 1
-            self.caught += bool(o["detected"] and not o["structure_spent"] and not o["wrong_lane"])
-        if o["detected"]:
-            self.det += 1
-            lat = o["detection_time_s"] - o["onset_s"]
-            self.lat_s.append(lat)
-            if o["kind"] != "spring_rupture":
-                self.lat_periods.append(lat * o["frequency_hz"])
-        self.budget.append(o["budget_used"])
-        if o["kind"] == "electrical_liquid":
-            from .benchmark import SMALL_LIQUID_MA
-            ok = o["detected"] and not o["wrong_lane"]
-            if SMALL_LIQUID_MA[0] <= o["amplitude"] <= SMALL_LIQUID_MA[1]:
-                self.small += 1
-                self.small_ok += bool(ok)
-            if ok:
-                self.liquid_min = min(self.liquid_min, o["amplitude"])
-        self.early += bool(o["early_passivation"])
-        self.wrong += bool(o["wrong_lane"])
-        bad = o["wrong_lane"] or o["early_passivation"]
-        self.per_flight += 0.0 if bad else 1.0 - min(o["budget_used"], 1.0)
-
-    def metrics(self) -> dict:
-        from .benchmark import wilson_interval
-
-        def pct(v, q):
-            return float(np.percentile(np.asarray(v), q)) if len(v) else math.nan
-        return {
-            "n_flights": self.n,
-            "damaging_detected": self.caught, "damaging_total": self.damaging,
-            "damaging_detected_ci95": wilson_interval(self.caught, self.damaging),
-            "false_passivation_ci95": wilson_interval(self.fp, self.n_healthy),
-            "wrong_lane_ci95": wilson_interval(self.wrong, self.n_omf),
-            "small_liquid_isolated": self.small_ok, "small_liquid_total": self.small,
-            "small_liquid_isolated_ci95": wilson_interval(self.small_ok, self.small),
-            "liquid_min_detected_ma": self.liquid_min if math.isfinite(self.liquid_min) else math.nan,
-            "omf_detected": self.det, "omf_total": self.n_omf,
-            "false_passivations": self.fp, "healthy_flights": self.n_healthy,
-            "false_passivations_per_flight_hour": self.fp / self.hours if self.hours > 0 else math.nan,
-            "early_passivations": self.early, "wrong_lane": self.wrong,
-            "latency_ms_median": 1e3 * pct(self.lat_s, 50), "latency_ms_p95": 1e3 * pct(self.lat_s, 95),
-            "latency_periods_median": pct(self.lat_periods, 50), "latency_periods_p95": pct(self.lat_periods, 95),
-            "budget_used_median": pct(self.budget, 50), "budget_used_p95": pct(self.budget, 95),
-            "budget_used_max": float(max(self.budget)) if len(self.budget) else math.nan,
-            "score": self.per_flight / self.n if self.n else math.nan,
-        }
-
-
 def _group_value(o: Mapping, col: str) -> str:
     v = o[col]
     if v is None:
@@ -658,7 +584,7 @@ def _group_value(o: Mapping, col: str) -> str:
 
 def summarise(out_dir: str, spec: Mapping) -> list[dict]:
     """Benchmark metrics per monitor, overall and per ``summary.group_by`` group, shard by shard."""
-    accs: dict[tuple, _Acc] = {}
+    accs: dict[tuple, Tally] = {}
     group_by = spec["summary"]["group_by"]
     man = {**spec, "monitors": [m["label"] for m in spec["monitors"]]}
     for k in range(n_shards(spec)):
@@ -667,11 +593,11 @@ def summarise(out_dir: str, spec: Mapping) -> list[dict]:
                 key = (o["monitor"], ",".join(gb), ",".join(_group_value(o, c) for c in gb) if gb else "all")
                 a = accs.get(key)
                 if a is None:
-                    a = accs[key] = _Acc()
+                    a = accs[key] = Tally()
                 a.add(o)
     labels = [m["label"] for m in spec["monitors"]]
     gbs = [",".join(gb) for gb in group_by]
-    rows = [{"monitor": m, "group_by": gb or "all", "group": g, **a.metrics()} for (m, gb, g), a in accs.items()]
+    rows = [{"monitor": m, "group_by": gb or "all", "group": g, **a.row()} for (m, gb, g), a in accs.items()]
     rows.sort(key=lambda r: (gbs.index("" if r["group_by"] == "all" else r["group_by"]), labels.index(r["monitor"])))
     return rows
 
@@ -772,7 +698,6 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
     and stop (a partial run; the next call resumes). Returns what was done: ``computed`` and
     ``skipped`` shard indices, ``complete``, ``flights_per_s`` of the computed shards, the summary
     ``files`` and ``rows`` once complete."""
-    from .backends import check_backend, get_backend
     spec = load_spec(spec) if not (isinstance(spec, Mapping) and "n_flights" in spec) else dict(spec)
     ex = spec["execution"]
     backend = check_backend(backend or ex["backend"])
@@ -783,7 +708,6 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
         max_shards = _int("max_shards", max_shards, 0)
     if spec["format"] == "parquet":
         _require_pyarrow()
-    from .outputs import check_output_dir
     check_output_dir(out_dir, "campaign output folder (--out)")
     man = prepare(out_dir, spec, rebuild)
     total = man["n_shards"]

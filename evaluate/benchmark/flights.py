@@ -1,0 +1,144 @@
+"""Flying monitors: the one path from scenarios and monitors to outcome records.
+
+``fly`` flies one monitor on one scenario; ``fly_all`` flies several on one shared flight (forked
+where one acts); ``fly_scenarios`` flies a list of scenarios and labels every record ``damaging``
+from the ``keep`` reference (never passivate: an OMF is damaging when it spends the fatigue budget
+left alone); ``fly_suite`` spreads ``fly_scenarios`` over a backend's workers. The benchmark, the
+campaigns' shards, Ray Tune's trials, the threshold sweeps and the training callback all fly
+through here; the records are hydro_env.outcome's, scored by evaluate.benchmark.scoring.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Iterable, Mapping
+
+from hydro_env.env import ElevatorOMFEnv
+from hydro_env.scenarios import Scenario
+from monitors.registry import make_monitor
+
+from ..scaleout.backends import check_backend, get_backend
+
+KEEP = "keep"
+
+
+def fly(monitor, scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
+    """One flight of ``scenario`` under ``monitor``; its outcome record (hydro_env.outcome)."""
+    env = env or ElevatorOMFEnv()
+    obs, _info = env.reset(options={"scenario": scenario})
+    monitor.reset(scenario.seed)
+    while True:
+        obs, _r, term, trunc, _info = env.step(int(monitor.act(obs)))
+        if term or trunc:
+            return env.outcome()
+
+
+def fly_all(monitors: Mapping[str, object], scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
+    """Every monitor of ``monitors`` (label -> monitor) on one scenario; outcome records by label,
+    each equal to ``fly(monitor, scenario)``. The monitors share one flight while they all keep
+    (until then every one of them sees the same observations); a monitor that acts forks the env at
+    that step (``ElevatorOMFEnv.fork``) and flies on alone. Healthy flights that nobody trips cost
+    one simulation instead of one per monitor."""
+    env = env or ElevatorOMFEnv()
+    obs, _info = env.reset(options={"scenario": scenario})
+    for m in monitors.values():
+        m.reset(scenario.seed)
+    riding = list(monitors)
+    out = {}
+    while riding:
+        actions = {name: int(monitors[name].act(obs)) for name in riding}
+        for name, a in actions.items():
+            if a != 0:
+                branch = env.fork()
+                b_obs, _r, term, trunc, _ = branch.step(a)
+                while not (term or trunc):
+                    b_obs, _r, term, trunc, _ = branch.step(int(monitors[name].act(b_obs)))
+                out[name] = branch.outcome()
+        riding = [name for name in riding if actions[name] == 0]
+        if not riding:
+            break
+        obs, _r, term, trunc, _info = env.step(0)
+        if term or trunc:
+            for name in riding:
+                out[name] = env.outcome()
+            break
+    return {name: out[name] for name in monitors}
+
+
+def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,
+                  env: ElevatorOMFEnv | None = None) -> list[dict]:
+    """Every monitor (label -> monitor) on every scenario: the outcome records, scenario by scenario,
+    each scenario's in ``monitors`` order, with ``monitor`` (the label) and ``damaging``. ``damaging``
+    comes from the ``"keep"`` monitor's flight when ``monitors`` has one (it must then be first),
+    else from ``damaging_seeds`` (the seeds of the damaging OMF scenarios, known from a keep flight
+    flown before)."""
+    labels = list(monitors)
+    if KEEP in monitors:
+        if labels[0] != KEEP:
+            raise ValueError(f"the keep reference must be the first monitor, got {labels}")
+    elif damaging_seeds is None:
+        raise ValueError("fly_scenarios needs a 'keep' monitor or the damaging_seeds of a keep reference")
+    else:
+        damaging_seeds = set(damaging_seeds)
+    env = env or ElevatorOMFEnv()
+    out = []
+    for sc in scenarios:
+        rows = fly_all(monitors, sc, env)
+        if KEEP in rows:
+            dmg = rows[KEEP]["structure_spent"]
+        else:
+            dmg = sc.seed in damaging_seeds
+        for label, r in rows.items():
+            r["monitor"] = label
+            r["damaging"] = bool(r["kind"] is not None and dmg)
+            out.append(r)
+    return out
+
+
+def damaging_seeds(scenarios: list[Scenario], **suite_kwargs) -> list[int]:
+    """Seeds of the damaging OMF scenarios: those whose keep flight spends the budget."""
+    return sorted(r["seed"] for r in fly_suite(scenarios, [], **suite_kwargs) if r["damaging"])
+
+
+def _chunk_worker(args):
+    specs, scen_dicts = args
+    mons = {s: make_monitor(s) for s in specs}
+    return fly_scenarios(mons, (Scenario.from_dict(d) for d in scen_dicts))
+
+
+def fly_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = None, progress: bool = False,
+              backend: str = "local", address: str | None = None) -> list[dict]:
+    """Every monitor spec (and the keep reference, first) on every scenario, across the cores
+    (``backend`` "local", a process pool of ``jobs``) or a Ray cluster (``backend`` "ray", ``address``
+    None for a local instance, "auto" or "ray://host:10001"; evaluate/scaleout/backends.py).
+    Records come in scenario order, each scenario's in ``["keep", *specs]`` order, whatever the
+    backend or the number of jobs."""
+    check_backend(backend)
+    specs = list(dict.fromkeys([KEEP] + [s for s in specs if s != KEEP]))
+    for s in specs:  # fail fast, in this process, on a bad name
+        make_monitor(s)
+    t0 = time.perf_counter()
+    with get_backend(backend, jobs, address) as be:
+        jobs = be.workers if backend == "ray" else (jobs or os.cpu_count() or 1)
+        k = max(1, 4 * jobs)
+        chunks = [[sc.to_dict() for sc in scenarios[i::k]] for i in range(k)]
+        chunks = [c for c in chunks if c]
+        per_chunk = be.map(_chunk_worker, [(specs, c) for c in chunks],
+                           progress=(lambda d, t: _bar(d, t, t0)) if progress else None)
+    if progress:
+        sys.stderr.write("\n")
+    by_pos: list[list[dict]] = [[] for _ in scenarios]
+    for i, rows in enumerate(per_chunk):  # chunk i holds scenarios i, i + k, i + 2k, ...
+        for j in range(len(rows) // len(specs)):
+            by_pos[i + j * k] = rows[j * len(specs):(j + 1) * len(specs)]
+    return [r for rows in by_pos for r in rows]
+
+
+def _bar(done, total, t0):
+    k = int(30 * done / total)
+    sys.stderr.write(f"\rbenchmark [{'#' * k}{'.' * (30 - k)}] {done}/{total} {time.perf_counter() - t0:5.1f} s")
+    sys.stderr.flush()
+
+
+__all__ = ["KEEP", "damaging_seeds", "fly", "fly_all", "fly_scenarios", "fly_suite"]
