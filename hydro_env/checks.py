@@ -1,9 +1,12 @@
-"""Input checks shared by the modules that validate user values: a finite number in a range, an
-integer in a range. Each raises ValueError naming the value and the allowed range (a wrong type
-too: a string or a tuple where a number belongs is a bad value, not a TypeError)."""
+"""Input checks shared by every module that validates user values (scenarios, parameter sets, the
+env, the fatigue model, campaign specs): a finite number in a range, an integer in a range, a choice
+among allowed values, a pair (low, high), a mapping with known keys.
+Each raises ValueError naming the value and what is allowed (a wrong type too: a string or a tuple
+where a number belongs is a bad value, not a TypeError)."""
 from __future__ import annotations
 
 import math
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -32,3 +35,60 @@ def integer(name: str, x, lo: int, hi: int) -> int:
     if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not lo <= int(x) <= hi:
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {x!r}")
     return int(x)
+
+
+def choice(name: str, x, allowed: Sequence):
+    """``x`` if it is one of ``allowed``, else ValueError naming ``name`` and the allowed values."""
+    try:
+        ok = x in allowed
+    except TypeError:  # an unhashable value against a set or a dict
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} = {x!r} is not allowed; allowed: {list(allowed)}")
+    return x
+
+
+def as_list(name: str, x) -> list:
+    """A non-empty list; a single value (not a list or tuple) stands for the list of itself."""
+    if isinstance(x, (str, bytes, Mapping)) or not isinstance(x, (list, tuple)):
+        x = [x]
+    if not x:
+        raise ValueError(f"{name} must be a non-empty list")
+    return list(x)
+
+
+def choices(name: str, x, allowed: Sequence) -> list:
+    """A non-empty list (:func:`as_list`) of allowed values, duplicates dropped, in the given order."""
+    out = []
+    for i, v in enumerate(as_list(name, x)):
+        choice(f"{name}[{i}]", v, allowed)
+        if v not in out:
+            out.append(v)
+    return out
+
+
+def pair(name: str, x, lo=-math.inf, hi=math.inf, ordered: bool = True, lo_open: bool = False,
+         what: str = "low, high") -> tuple[float, float]:
+    """Two finite numbers in the range, ``(low, high)`` with low <= high if ``ordered``."""
+    rng = fmt_range(lo, hi, lo_open)
+    if isinstance(x, (str, bytes)) or not isinstance(x, Sequence) or len(x) != 2:
+        raise ValueError(f"{name} must be a pair ({what}) within {rng}, got {x!r}")
+    a, b = (number(f"{name}[{i}]", v, lo, hi, lo_open) for i, v in enumerate(x))
+    if ordered and a > b:
+        raise ValueError(f"{name} = {tuple(x)!r}: low must not exceed high (allowed within {rng})")
+    return a, b
+
+
+def known_keys(where: str, d, allowed: Iterable[str], required: Iterable[str] = (), noun: str = "field") -> None:
+    """``d`` is a mapping whose keys are all ``allowed`` and include every ``required`` one, else
+    ValueError naming ``where``, the key and the allowed keys."""
+    if not isinstance(d, Mapping):
+        raise ValueError(f"{where} must be a mapping, got {type(d).__name__}")
+    allowed = list(allowed)
+    for k in d:
+        if k not in allowed:
+            raise ValueError(f"{where}: unknown {noun} {k!r}; allowed {noun}s: {allowed}")
+    for k in required:
+        if k not in d:
+            raise ValueError(f"{where}: missing {noun} {k!r} ({noun}s: {allowed})")
+

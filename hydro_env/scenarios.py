@@ -32,9 +32,11 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .checks import MAX_DURATION_S
-from .checks import fmt_range as _fmt_range
+from .checks import choice as _choice_of
 from .checks import integer as _integer
+from .checks import known_keys as _check_keys
 from .checks import number as _number
+from .checks import pair as _pair
 from .params import PlantParameters, calibrated, thesis_nominal
 from .plant import failures as FL
 from .simulate import OMF
@@ -119,32 +121,8 @@ def _t(x: float) -> float:
     return round(float(x), 6) + 0.0
 
 
-def _choice_of(name: str, x, allowed: Sequence[str]) -> str:
-    if x not in allowed:
-        raise ValueError(f"{name} = {x!r} is not allowed; allowed: {list(allowed)}")
-    return x
-
-
-def _check_keys(what: str, d: Mapping, allowed: Iterable[str]) -> None:
-    if not isinstance(d, Mapping):
-        raise ValueError(f"{what} must be a mapping, got {type(d).__name__}")
-    allowed = list(allowed)
-    for k in d:
-        if k not in allowed:
-            raise ValueError(f"{what}: unknown field {k!r}; allowed fields: {allowed}")
-
-
 def _set(obj, name, value):
     object.__setattr__(obj, name, value)
-
-
-def _pair(name: str, x, lo: float, hi: float, ordered: bool = True) -> tuple[float, float]:
-    if isinstance(x, (str, bytes)) or not isinstance(x, Sequence) or len(x) != 2:
-        raise ValueError(f"{name} must be a pair (low, high) within {_fmt_range(lo, hi)}, got {x!r}")
-    a, b = _number(f"{name}[0]", x[0], lo, hi), _number(f"{name}[1]", x[1], lo, hi)
-    if ordered and a > b:
-        raise ValueError(f"{name} = {tuple(x)!r}: low must not exceed high (allowed within {_fmt_range(lo, hi)})")
-    return a, b
 
 
 def _weights(name: str, w, allowed: Sequence[str]) -> FrozenDict:
@@ -452,12 +430,8 @@ class Scenario:
         for name in TOLERANCE_NAMES:  # fixed order
             if name not in tol:
                 continue
-            v = tol[name]
-            if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) != 2:
-                raise ValueError(f"tolerances[{name!r}] must be a pair (actuator 1, actuator 2), got {v!r}")
-            zero_ok = name in _TOLERANCE_MAY_BE_ZERO
-            out[name] = tuple(_number(f"tolerances[{name!r}][{i}]", x, 0.0, lo_open=not zero_ok)
-                              for i, x in enumerate(v))
+            out[name] = _pair(f"tolerances[{name!r}]", tol[name], 0.0, ordered=False,
+                              lo_open=name not in _TOLERANCE_MAY_BE_ZERO, what="actuator 1, actuator 2")
         return FrozenDict(out)
 
     def __hash__(self):
