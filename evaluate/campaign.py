@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from hydro_env.checks import integer, number
+from hydro_env.checks import as_list, choice, choices, integer, known_keys, number
 
 from .outputs import atomic_write_csv, atomic_write_json
 
@@ -75,40 +75,6 @@ SHARD_TMP_FILE = re.compile(r"^shard-\d{6}\.(csv|parquet)\.tmp-\d+$")
 
 
 # ---------------------------------------------------------------------------------------------- spec
-def _check_keys(where: str, d, allowed) -> None:
-    if not isinstance(d, Mapping):
-        raise ValueError(f"{where} must be a mapping, got {type(d).__name__}")
-    for k in d:
-        if k not in allowed:
-            raise ValueError(f"{where}: unknown key {k!r}; allowed keys: {list(allowed)}")
-
-
-def _int(where: str, x, lo: int, hi: int = MAX_CAMPAIGN_FLIGHTS) -> int:
-    return integer(where, x, lo, hi)
-
-
-def _float(where: str, x, lo: float, hi: float, lo_open: bool = False) -> float:
-    return number(where, x, lo, hi, lo_open=lo_open)
-
-
-def _list(where: str, x) -> list:
-    if isinstance(x, (str, bytes, Mapping)) or not isinstance(x, (list, tuple)):
-        x = [x]
-    if not x:
-        raise ValueError(f"{where} must be a non-empty list")
-    return list(x)
-
-
-def _choices(where: str, x, allowed) -> list:
-    out = []
-    for i, v in enumerate(_list(where, x)):
-        if v not in allowed:
-            raise ValueError(f"{where}[{i}] = {v!r} is not allowed; allowed: {list(allowed)}")
-        if v not in out:
-            out.append(v)
-    return out
-
-
 def _monitors(x, build: bool = True) -> list[dict]:
     """[{"label", "spec", "params"}], "keep" first. Entries: a name / module:Class / policy:FILE, or
     {name, label, params} with constructor keyword arguments. ``build``: construct each one now
@@ -117,10 +83,10 @@ def _monitors(x, build: bool = True) -> list[dict]:
     if x == "all" or isinstance(x, str):
         x = monitor_specs(x)
     out = [{"label": "keep", "spec": "keep", "params": {}}]
-    for i, m in enumerate(_list("monitors", x)):
+    for i, m in enumerate(as_list("monitors", x)):
         if isinstance(m, str):
             m = {"name": m}
-        _check_keys(f"monitors[{i}]", m, MONITOR_KEYS)
+        known_keys(f"monitors[{i}]", m, MONITOR_KEYS, noun="key")
         if not isinstance(m.get("name"), str):
             raise ValueError(f"monitors[{i}]: 'name' (a built-in name, module:Class or policy:FILE) is required")
         params = dict(m.get("params") or {})
@@ -162,7 +128,7 @@ def _generator_kwargs(where: str, base: Mapping, over: Mapping) -> dict:
     from hydro_env.scenarios import ScenarioGenerator
     import dataclasses
     allowed = [f.name for f in dataclasses.fields(ScenarioGenerator)]
-    _check_keys(where, over, allowed)
+    known_keys(where, over, allowed, noun="key")
     kw = {**base, **over}
     try:
         ScenarioGenerator(**kw)
@@ -221,21 +187,17 @@ def load_spec(source, build_monitors: bool = True) -> dict:
 def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
     """Validate a spec and fill its defaults; ValueError naming the key and the allowed values."""
     from hydro_env.scenarios import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, WAVEFORMS
-    _check_keys("campaign", raw, SPEC_KEYS)
-    kind = raw.get("kind")
-    if kind not in CAMPAIGN_KINDS:
-        raise ValueError(f"campaign.kind = {kind!r} is not allowed; allowed: {list(CAMPAIGN_KINDS)}")
+    known_keys("campaign", raw, SPEC_KEYS, noun="key")
+    kind = choice("campaign.kind", raw.get("kind"), CAMPAIGN_KINDS)
     name = raw.get("name", "campaign")
     if not isinstance(name, str) or not NAME_PATTERN.match(name) or ".." in name:
         raise ValueError(f"campaign.name = {name!r}: a folder name of 1 to 64 letters, digits, '.', '_' or '-', "
                          f"starting with a letter or digit, without '..' (pattern {NAME_PATTERN.pattern})")
-    fmt = raw.get("format", "csv")
-    if fmt not in FORMATS:
-        raise ValueError(f"campaign.format = {fmt!r} is not allowed; allowed: {list(FORMATS)}")
+    fmt = choice("campaign.format", raw.get("format", "csv"), FORMATS)
     spec: dict[str, Any] = {
         "name": name, "description": str(raw.get("description", "")), "kind": kind,
-        "seed": _int("campaign.seed", raw.get("seed", 0), 0, 2 ** 63 - 1),
-        "shard_size": _int("campaign.shard_size", raw.get("shard_size", 50), 1, 10 ** 7),
+        "seed": integer("campaign.seed", raw.get("seed", 0), 0, 2 ** 63 - 1),
+        "shard_size": integer("campaign.shard_size", raw.get("shard_size", 50), 1, 10 ** 7),
         "format": fmt, "monitors": _monitors(raw.get("monitors", "all"), build_monitors),
     }
     flight = raw.get("flight") or {}
@@ -256,11 +218,11 @@ def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
         g = raw.get("grid")
         if g is None:
             raise ValueError(f"campaign.grid (keys {list(GRID_KEYS)}) is required for kind 'grid'")
-        _check_keys("campaign.grid", g, GRID_KEYS)
-        failures = _choices("grid.failures", g.get("failures", list(OMF_KINDS)), OMF_KINDS)
-        lanes = _choices("grid.lanes", g.get("lanes", [1, 2]), (1, 2))
-        freqs = [_float(f"grid.frequencies_hz[{i}]", f, 0.0, MAX_OMF_FREQUENCY_HZ, lo_open=True)
-                 for i, f in enumerate(_list("grid.frequencies_hz", g.get("frequencies_hz", [1.0])))]
+        known_keys("campaign.grid", g, GRID_KEYS, noun="key")
+        failures = choices("grid.failures", g.get("failures", list(OMF_KINDS)), OMF_KINDS)
+        lanes = choices("grid.lanes", g.get("lanes", [1, 2]), (1, 2))
+        freqs = [number(f"grid.frequencies_hz[{i}]", f, 0.0, MAX_OMF_FREQUENCY_HZ, lo_open=True)
+                 for i, f in enumerate(as_list("grid.frequencies_hz", g.get("frequencies_hz", [1.0])))]
         oscillating = [f for f in failures if f != "spring_rupture"]
         amps_raw = g.get("amplitudes")
         if amps_raw is None and oscillating:
@@ -269,46 +231,48 @@ def normalise(raw: Mapping, build_monitors: bool = True) -> dict:
         amps = {}
         for f in oscillating:
             if isinstance(amps_raw, Mapping):
-                _check_keys("grid.amplitudes", amps_raw, oscillating)
+                known_keys("grid.amplitudes", amps_raw, oscillating, noun="key")
                 if f not in amps_raw:
                     raise ValueError(f"grid.amplitudes: missing {f!r} (needed for every failure of grid.failures "
                                      f"except spring_rupture: {oscillating})")
                 vals, where = amps_raw[f], f"grid.amplitudes[{f!r}]"
             else:
                 vals, where = amps_raw, "grid.amplitudes"
-            amps[f] = [_float(f"{where}[{i}] (for {f})", a, 0.0, MAX_OMF_AMPLITUDE[f])
-                       for i, a in enumerate(_list(where, vals))]
-        waveforms = _choices("grid.waveforms", g.get("waveforms", ["sine"]), WAVEFORMS)
+            amps[f] = [number(f"{where}[{i}] (for {f})", a, 0.0, MAX_OMF_AMPLITUDE[f])
+                       for i, a in enumerate(as_list(where, vals))]
+        waveforms = choices("grid.waveforms", g.get("waveforms", ["sine"]), WAVEFORMS)
         durations = [c["duration_s"] if "duration_s" in c else 10.0 for c in spec["conditions"].values()]
         dmin = min(durations)
-        onsets = [_float(f"grid.onsets_s[{i}]", o, 0.0, dmin)
-                  for i, o in enumerate(_list("grid.onsets_s", g.get("onsets_s", [round(0.2 * dmin, 6)])))]
-        phases = [_float(f"grid.phases_rad[{i}]", p, -2 * math.pi, 2 * math.pi)
-                  for i, p in enumerate(_list("grid.phases_rad", g.get("phases_rad", [0.0])))]
+        onsets = [number(f"grid.onsets_s[{i}]", o, 0.0, dmin)
+                  for i, o in enumerate(as_list("grid.onsets_s", g.get("onsets_s", [round(0.2 * dmin, 6)])))]
+        phases = [number(f"grid.phases_rad[{i}]", p, -2 * math.pi, 2 * math.pi)
+                  for i, p in enumerate(as_list("grid.phases_rad", g.get("phases_rad", [0.0])))]
         spec["grid"] = {"failures": failures, "lanes": lanes, "frequencies_hz": freqs, "amplitudes": amps,
                         "waveforms": waveforms, "onsets_s": onsets, "phases_rad": phases,
-                        "tolerance_draws": _int("grid.tolerance_draws", g.get("tolerance_draws", 1), 1),
-                        "healthy_flights": _int("grid.healthy_flights", g.get("healthy_flights", 0), 0)}
+                        "tolerance_draws": integer("grid.tolerance_draws", g.get("tolerance_draws", 1), 1,
+                                                   MAX_CAMPAIGN_FLIGHTS),
+                        "healthy_flights": integer("grid.healthy_flights", g.get("healthy_flights", 0), 0,
+                                                   MAX_CAMPAIGN_FLIGHTS)}
     else:
         if "grid" in raw:
             raise ValueError("campaign.grid applies to kind 'grid'; a monte_carlo campaign has 'flights'")
         if "flights" not in raw:
             raise ValueError("campaign.flights (flights per condition, an integer >= 1) is required for kind "
                              "'monte_carlo'")
-        spec["flights"] = _int("campaign.flights", raw["flights"], 1)
+        spec["flights"] = integer("campaign.flights", raw["flights"], 1, MAX_CAMPAIGN_FLIGHTS)
     summ = raw.get("summary") or {}
-    _check_keys("campaign.summary", summ, SUMMARY_KEYS)
+    known_keys("campaign.summary", summ, SUMMARY_KEYS, noun="key")
     group_by = []
     for i, gb in enumerate(summ.get("group_by", [list(x) for x in DEFAULT_GROUP_BY])):
-        gb = [] if gb is None or gb in ("all", "", [], ()) else _list(f"summary.group_by[{i}]", gb)
-        group_by.append(_choices(f"summary.group_by[{i}]", gb, GROUP_COLUMNS) if gb else [])
+        gb = [] if gb is None or gb in ("all", "", [], ()) else as_list(f"summary.group_by[{i}]", gb)
+        group_by.append(choices(f"summary.group_by[{i}]", gb, GROUP_COLUMNS) if gb else [])
     spec["summary"] = {"group_by": group_by}
     ex = raw.get("execution") or {}
-    _check_keys("campaign.execution", ex, EXECUTION_KEYS)
+    known_keys("campaign.execution", ex, EXECUTION_KEYS, noun="key")
     from .backends import check_backend
     spec["execution"] = {
         "backend": check_backend(ex.get("backend", "local")),
-        "jobs": None if ex.get("jobs") is None else _int("execution.jobs", ex["jobs"], 1),
+        "jobs": None if ex.get("jobs") is None else integer("execution.jobs", ex["jobs"], 1, MAX_CAMPAIGN_FLIGHTS),
         "address": ex.get("address"), "runtime_env": ex.get("runtime_env"),
     }
     lay = _Layout(spec)
@@ -780,7 +744,7 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
     address = address if address is not None else ex["address"]
     runtime_env = runtime_env if runtime_env is not None else ex["runtime_env"]
     if max_shards is not None:
-        max_shards = _int("max_shards", max_shards, 0)
+        max_shards = integer("max_shards", max_shards, 0, MAX_CAMPAIGN_FLIGHTS)
     if spec["format"] == "parquet":
         _require_pyarrow()
     from .outputs import check_output_dir
