@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .checks import choice, integer, known_keys, number
 from .env_core import FEATURES, N_FEATURES, PlantBatch, RewardConfig
 from .params import parameter_set
 from .scenarios import FRAME_PERIOD_S, Scenario, ScenarioGenerator, as_scenario
@@ -23,11 +24,6 @@ def flight_steps(duration_s: float, decision_frames: int = 10, frame_period_s: f
     is this for the default generator (10 s / 20 ms = 500 steps)."""
     n_frames = int(round(duration_s / frame_period_s))
     return max(1, math.ceil((n_frames - 1) / decision_frames))
-
-
-def _check_int(name, value, lo, hi):
-    if not (isinstance(value, (int, np.integer)) and lo <= value <= hi):
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
 
 
 class ElevatorOMFEnv(gym.Env):
@@ -155,12 +151,10 @@ class ElevatorOMFEnv(gym.Env):
                  parameter_set_name: str = "calibrated_nominal", scenario_generator: ScenarioGenerator | None = None,
                  reward: RewardConfig | dict | None = None, render_mode: str | None = None, _n: int = 1,
                  _parallel: bool = False):
-        _check_int("decision_frames", decision_frames, 1, 5000)
-        _check_int("window_frames", window_frames, 1, 5000)
-        if not (isinstance(exposure_s, (int, float)) and math.isfinite(exposure_s) and exposure_s > 0):
-            raise ValueError(f"exposure_s must be a finite number > 0, got {exposure_s!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        integer("decision_frames", decision_frames, 1, 5000)
+        integer("window_frames", window_frames, 1, 5000)
+        number("exposure_s", exposure_s, 0.0, lo_open=True)
+        choice("render_mode", render_mode, (None, "rgb_array"))
         if isinstance(reward, Mapping):
             reward = _from_mapping(RewardConfig, "reward", reward)
         if not isinstance(reward, (RewardConfig, type(None))):
@@ -256,10 +250,7 @@ class ElevatorOMFEnv(gym.Env):
 def _from_mapping(cls, name: str, fields: Mapping):
     """``cls(**fields)``; unknown field names give a ValueError naming them and the allowed ones."""
     import dataclasses
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(str(k) for k in fields if k not in allowed)
-    if unknown:
-        raise ValueError(f"{name}: unknown field(s) {unknown}; allowed: {allowed}")
+    known_keys(name, fields, [f.name for f in dataclasses.fields(cls)])
     return cls(**fields)
 
 

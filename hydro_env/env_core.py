@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import fatigue as F
+from .checks import number
 from .observe import N_NOISE, observe_batch
 from .params import PlantParameters
 from .plant import kernel as K
@@ -62,8 +63,7 @@ class RewardConfig:
 
     def __post_init__(self):
         for k, v in self.__dict__.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward {k} must be a finite number >= 0, got {v!r}")
+            number(f"reward {k}", v, 0.0)
 
 
 def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGHT,

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .checks import choice, integer, number
+
 __all__ = [
     "SNCurve", "RupturePoint",
     "sn_15_5ph_h1025_unnotched", "sn_7050_t74_die_forging_kt3",
@@ -84,6 +86,7 @@ S_N_OVERFLOW = 9     # stack-overflow retirements
 S_REC = 10           # write position in a record buffer (rainflow_cycles only)
 S_REVERSAL = 11      # last confirmed reversal (scratch between _detect and _push_reversal)
 STATE_HEADER = 12    # state[STATE_HEADER:] is the stack
+MAX_STACK_SIZE = 1 << 20  # the largest stack rainflow_state_new allocates: 2**20 reversals, 8 MiB
 # Counters are float64 (exact integers up to 2**53) so that the whole state is one array: a
 # batch of n plants keeps an (n, STATE_HEADER + stack_size) array and passes rows.
 
@@ -106,14 +109,12 @@ class SNCurve:
     source: str
 
     def __post_init__(self):
-        _check_finite("a_log10_cycles", self.a_log10_cycles)
-        if not (math.isfinite(self.b_slope) and self.b_slope > 0):
-            raise ValueError(f"b_slope must be finite and > 0, got {self.b_slope!r}")
-        _check_finite("mean_exponent_m", self.mean_exponent_m)
-        if not (math.isfinite(self.r_ratio_data) and self.r_ratio_data < 1):
-            raise ValueError(f"r_ratio_data must be finite and < 1, got {self.r_ratio_data!r}")
-        if not (self.n_cutoff_cycles > 1):   # inf allowed: no endurance cut-off
-            raise ValueError(f"n_cutoff_cycles must be > 1, got {self.n_cutoff_cycles!r}")
+        number("a_log10_cycles", self.a_log10_cycles)
+        number("b_slope", self.b_slope, 0.0, lo_open=True)
+        number("mean_exponent_m", self.mean_exponent_m)
+        number("r_ratio_data", self.r_ratio_data, hi=1.0, hi_open=True)
+        if self.n_cutoff_cycles != math.inf:  # inf: no endurance cut-off
+            number("n_cutoff_cycles (or inf)", self.n_cutoff_cycles, 1.0, lo_open=True)
 
 
 def sn_15_5ph_h1025_unnotched(n_cutoff_cycles: float = 1e12) -> SNCurve:
@@ -160,14 +161,10 @@ class RupturePoint:
     source: str
 
     def __post_init__(self):
-        if not (math.isfinite(self.area_in2) and self.area_in2 > 0):
-            raise ValueError(f"area_in2 must be finite and > 0, got {self.area_in2!r}")
-        if self.kind not in _KINDS:
-            raise ValueError(f"kind must be one of {sorted(_KINDS)}, got {self.kind!r}")
-        if self.r_ratio_fixed is not None and not (
-                math.isfinite(self.r_ratio_fixed) and self.r_ratio_fixed < 1):
-            raise ValueError(f"r_ratio_fixed must be None or finite and < 1, "
-                             f"got {self.r_ratio_fixed!r}")
+        number("area_in2", self.area_in2, 0.0, lo_open=True)
+        choice("kind", self.kind, sorted(_KINDS))
+        if self.r_ratio_fixed is not None:
+            number("r_ratio_fixed (or None)", self.r_ratio_fixed, hi=1.0, hi_open=True)
 
 
 def point_piston_rod(area_in2: float = 0.44) -> RupturePoint:
@@ -183,24 +180,12 @@ def point_surface_lug(area_in2: float = 4 * 0.05) -> RupturePoint:
 
 
 # ---- validation helpers ------------------------------------------------------------------------
-def _check_finite(name, value):
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-
-
-def _check_positive(name, value):
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-
-
 def _check_budget(budget):
-    if not (math.isfinite(budget) and 0 < budget <= 1):
-        raise ValueError(f"budget must be in (0, 1], got {budget!r}")
+    number("budget", budget, 0.0, 1.0, lo_open=True)
 
 
 def _check_r(r_ratio):
-    if not (math.isfinite(r_ratio) and r_ratio < 1):
-        raise ValueError(f"r_ratio must be finite and < 1, got {r_ratio!r}")
+    number("r_ratio", r_ratio, hi=1.0, hi_open=True)
 
 
 # ---- njit kernels ------------------------------------------------------------------------------
@@ -415,7 +400,7 @@ def update_damage_rate(state, dt_s, tau_s):
 # ---- Python API --------------------------------------------------------------------------------
 def damage_model(curve: SNCurve, point: RupturePoint, scatter_factor: float = SCATTER_FACTOR):
     """Flatten curve + rupture point + scatter factor into the float64[MODEL_SIZE] kernel array."""
-    _check_positive("scatter_factor", scatter_factor)
+    number("scatter_factor", scatter_factor, 0.0, lo_open=True)
     m = np.empty(MODEL_SIZE, dtype=np.float64)
     m[M_A] = curve.a_log10_cycles
     m[M_B] = curve.b_slope
@@ -441,7 +426,7 @@ def _curve_model(curve, r_ratio):
 
 def cycles_to_failure(curve: SNCurve, smax_ksi: float, r_ratio: float | None = None) -> float:
     """N at (Smax_ksi, R) on the curve (R defaults to the curve's); inf beyond the cut-off."""
-    _check_finite("smax_ksi", smax_ksi)
+    number("smax_ksi", smax_ksi)
     m, r = _curve_model(curve, r_ratio)
     return float(_n_cycles(m, float(smax_ksi), r))
 
@@ -456,8 +441,8 @@ def allowable_frequency(curve: SNCurve, smax_ksi: float, r_ratio: float | None =
     inf below the endurance cut-off.
     """
     _check_budget(budget)
-    _check_positive("scatter_factor", scatter_factor)
-    _check_positive("flight_time_s", flight_time_s)
+    number("scatter_factor", scatter_factor, 0.0, lo_open=True)
+    number("flight_time_s", flight_time_s, 0.0, lo_open=True)
     n = cycles_to_failure(curve, smax_ksi, r_ratio)
     return budget * n / (scatter_factor * flight_time_s)
 
@@ -471,10 +456,10 @@ def allowable_stress_for_frequency(curve: SNCurve, freq_hz: float, r_ratio: floa
     If the required life exceeds the endurance cut-off, returns the cut-off stress (any lower stress
     does no damage at all).
     """
-    _check_positive("freq_hz", freq_hz)
+    number("freq_hz", freq_hz, 0.0, lo_open=True)
     _check_budget(budget)
-    _check_positive("scatter_factor", scatter_factor)
-    _check_positive("flight_time_s", flight_time_s)
+    number("scatter_factor", scatter_factor, 0.0, lo_open=True)
+    number("flight_time_s", flight_time_s, 0.0, lo_open=True)
     _, r = _curve_model(curve, r_ratio)
     n_req = min(freq_hz * scatter_factor * flight_time_s / budget, curve.n_cutoff_cycles)
     seq = 10.0 ** ((curve.a_log10_cycles - math.log10(n_req)) / curve.b_slope)
@@ -493,8 +478,8 @@ def stress_ksi(point: RupturePoint, load_lbf):
 def cycle_stress(point: RupturePoint, curve: SNCurve, load_max_lbf: float,
                  load_min_lbf: float) -> tuple[float, float]:
     """(Smax_ksi, R) that the point feeds to the curve for one load cycle (see RupturePoint)."""
-    _check_finite("load_max_lbf", load_max_lbf)
-    _check_finite("load_min_lbf", load_min_lbf)
+    number("load_max_lbf", load_max_lbf)
+    number("load_min_lbf", load_min_lbf)
     if load_min_lbf > load_max_lbf:
         raise ValueError(f"load_min_lbf ({load_min_lbf}) must be <= load_max_lbf ({load_max_lbf})")
     m = damage_model(curve, point, 1.0)
@@ -505,8 +490,7 @@ def cycle_stress(point: RupturePoint, curve: SNCurve, load_max_lbf: float,
 
 def rainflow_state_new(stack_size: int = 128):
     """Allocate a zeroed state, float64[STATE_HEADER + stack_size] (stack of reversals at the end)."""
-    if int(stack_size) != stack_size or stack_size < 4:
-        raise ValueError(f"stack_size must be an integer >= 4, got {stack_size!r}")
+    integer("stack_size", stack_size, 4, MAX_STACK_SIZE)
     return np.zeros(STATE_HEADER + int(stack_size), dtype=np.float64)
 
 
@@ -544,7 +528,7 @@ def projected_budget_used(damage_rate_per_s: float, budget: float = BUDGET_PER_F
                           flight_time_s: float = FLIGHT_TIME_S) -> float:
     """Budget fraction a whole flight at this damage rate would use: rate * flight_time / budget."""
     _check_budget(budget)
-    _check_positive("flight_time_s", flight_time_s)
+    number("flight_time_s", flight_time_s, 0.0, lo_open=True)
     return damage_rate_per_s * flight_time_s / budget
 
 

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .checks import number
+from .checks import choice, known_keys, number
 from .plant import layout as L
 from .plant.surface import KINEMATICS_TABLE_POINTS, kinematics_table, refit_kinematics
 from .plant.valves import inverse_ramp_width
@@ -264,12 +264,7 @@ class PlantParameters:
         ref = thesis_nominal()
         for k, val in overrides.items():
             v[k] = val
-        unknown = sorted(set(v) - set(ref))
-        if unknown:
-            raise ValueError(f"unknown parameter(s) {unknown}; allowed names: {sorted(ref)}")
-        missing = sorted(set(ref) - set(v))
-        if missing:
-            raise ValueError(f"missing parameter(s) {missing}")
+        known_keys("parameters", v, sorted(ref), required=ref, noun="parameter")
         self.values = v
         self._validate()
         self.lane, self.glob = self._flatten()
@@ -293,8 +288,7 @@ class PlantParameters:
             lo, hi, lo_open, hi_open = RANGES.get(key, (-math.inf, math.inf, False, False))
             val = v[key]
             if key in CHOICES:
-                if not isinstance(val, str) or val not in CHOICES[key]:
-                    raise ValueError(f"parameter {key!r} = {val!r}; allowed: {CHOICES[key]}")
+                choice(f"parameter {key!r}", val, CHOICES[key])
                 continue
             if isinstance(nominal, tuple):
                 n = len(nominal)

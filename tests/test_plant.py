@@ -127,7 +127,7 @@ def test_signals_are_named_and_consistent():
     ({"leak_areas_in2": (1e-6,) * 4}, r"parameter 'leak_areas_in2' needs 5 values"),
     ({"friction_lbf": 150.0}, r"parameter 'friction_lbf' is per actuator: give a pair \(actuator 1, actuator 2\)"),
     ({"friction_lbf": (150.0, "a")}, r"parameter 'friction_lbf' \(actuator 2\) must be a finite number in \[0.0, inf\]"),
-    ({"integrator": 3}, r"parameter 'integrator' = 3; allowed: \('symplectic_euler'"),
+    ({"integrator": 3}, r"parameter 'integrator' = 3 is not allowed; allowed: \['symplectic_euler'"),
 ])
 def test_parameter_validation_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
