@@ -33,10 +33,28 @@ CHOICES = {"pid_form": ("per_sample", "simulink"), "integrator": L.INTEGRATORS,
            "backlash_reading": ("half_width", "total_width")}
 
 
+def neutral_chamber_volumes_in3(area_in2: float, stroke_max_in: float, stroke_min_in: float) -> tuple[float, float]:
+    """(V01, V02) of one actuator at neutral. V011 = 1.2*Ap*|Xpmax|, V021 = 1.2*Ap*|Xpmin| as
+    printed (Load_Parameters.m) make chamber 2 vanish at xp = 1.8 in (< Xpmax): choice, each chamber
+    holds 1.2x the stroke it gives up (docs/parameters.md)."""
+    return 1.2 * area_in2 * abs(stroke_min_in), 1.2 * area_in2 * abs(stroke_max_in)
+
+
+def with_neutral_chamber_volumes(q: dict[str, Any]) -> dict[str, Any]:
+    """``q`` with both actuators' chamber volumes recomputed from their piston areas (ff_gen.m and a
+    scenario's tolerances change the areas; the volumes follow). Changes ``q`` and returns it."""
+    (v11, v21), (v12, v22) = (neutral_chamber_volumes_in3(a, q["stroke_max_in"], q["stroke_min_in"])
+                              for a in q["piston_area_in2"])
+    q["chamber1_neutral_volume_in3"] = (v11, v12)
+    q["chamber2_neutral_volume_in3"] = (v21, v22)
+    return q
+
+
 def thesis_nominal() -> dict[str, Any]:
     """Load_Parameters.m (thesis Appendix), in the thesis's in-lbf-s-psi system, used as they stand."""
     deg = math.pi / 180.0
-    ap = 2.0
+    ap, xp_max, xp_min = 2.0, 2.0, -1.5  # Ap, Xpmax, Xpmin
+    v01, v02 = neutral_chamber_volumes_in3(ap, xp_max, xp_min)
     return {
         # numerics (choice: docs/validation.md "Numerics")
         "substep_s": 1e-5,
@@ -110,12 +128,10 @@ def thesis_nominal() -> dict[str, Any]:
         "external_leak_area_in2": math.pi * 0.001 ** 2,  # Aleakext
         "internal_leak_area_in2": math.pi * 0.005 ** 2,  # Aleakint
         "anticavitation_cracking_pressure_psi": 5.0,  # Pcvac
-        "stroke_max_in": 2.0,  # Xpmax
-        "stroke_min_in": -1.5,  # Xpmin
-        # V011 = 1.2*Ap*|Xpmax|, V021 = 1.2*Ap*|Xpmin| as printed make chamber 2 vanish at xp = 1.8 in
-        # (< Xpmax): choice, each chamber holds 1.2x the stroke it gives up (docs/parameters.md)
-        "chamber1_neutral_volume_in3": (1.2 * ap * 1.5, 1.2 * ap * 1.5),
-        "chamber2_neutral_volume_in3": (1.2 * ap * 2.0, 1.2 * ap * 2.0),
+        "stroke_max_in": xp_max,  # Xpmax
+        "stroke_min_in": xp_min,  # Xpmin
+        "chamber1_neutral_volume_in3": (v01, v01),  # V011/V012, read as neutral_chamber_volumes_in3 says
+        "chamber2_neutral_volume_in3": (v02, v02),  # V021/V022
         "friction_lbf": (150.0, 150.0),  # Ffric1/2
         "friction_velocity_band_in_s": 0.005,  # choice: smoothed Coulomb law (cylinder.py)
         "actuator_stiffness_lbf_per_in": (2e5, 2e5),  # Ka1/2, in series with the lug (choice)
@@ -141,6 +157,29 @@ def thesis_nominal() -> dict[str, Any]:
     }
 
 
+# ff_gen.m (thesis Appendix): the parameters it perturbs and by how much. ("rel", d): x (1 +- d);
+# ("abs", d): x +- d. D_C and D_R are absolute 0.1 in, D_L0 too; the rest relative. The scenario
+# generator draws each actuator's value within the same bands (hydro_env.scenarios).
+TOLERANCE_DELTAS = {
+    "supply_loss_gain_psi_s_per_in3": ("rel", 0.10),  # D_Supply
+    "lvdt_gain": ("rel", 0.01),  # D_LVDT: Tol_LVDT = 1*(1 +- 0.01)
+    "neutral_length_in": ("abs", 0.1),  # D_L0
+    "hinge_distance_in": ("abs", 0.1),  # D_C
+    "horn_radius_in": ("abs", 0.1),  # D_R
+    "servo_amp_gain": ("rel", 0.025),  # D_SA
+    "piston_area_in2": ("rel", 0.01),  # D_Ap (chamber volumes follow)
+    "friction_lbf": ("rel", 0.10),  # D_fric
+    "actuator_stiffness_lbf_per_in": ("rel", 0.05),  # D_Ka
+    "piston_mass_lbf_s2_per_in": ("rel", 0.01),  # D_Mp
+    "piston_damping_lbf_s_per_in": ("rel", 0.01),  # D_Bp
+    "backlash_rad": ("rel", 0.05),  # D_Blsh
+    "lug_stiffness_inlbf_per_rad": ("rel", 0.05),  # D_Kl
+}
+# ff_gen.m adds each delta to actuator 1 and subtracts it from actuator 2, except D_C and D_R: added
+# on both, as printed
+FF_GEN_SAME_SIGN = ("hinge_distance_in", "horn_radius_in")
+
+
 def apply_force_fight_tolerances(p: Mapping[str, Any]) -> dict[str, Any]:
     """ff_gen.m: +-tolerances in opposite directions on the two lanes (thesis Appendix, 4.1.1).
 
@@ -149,32 +188,10 @@ def apply_force_fight_tolerances(p: Mapping[str, Any]) -> dict[str, Any]:
     nominal kinematics.
     """
     q = dict(p)
-
-    def pm(key, rel):
-        a, b = q[key]
-        q[key] = (a * (1 + rel), b * (1 - rel))
-
-    pm("supply_loss_gain_psi_s_per_in3", 0.1)  # D_Supply
-    q["lvdt_gain"] = (1.01, 0.99)  # D_LVDT: Tol_LVDT = 1*(1 +- 0.01)
-    l1, l2 = q["neutral_length_in"]
-    q["neutral_length_in"] = (l1 + 0.1, l2 - 0.1)  # D_L0
-    c1, c2 = q["hinge_distance_in"]
-    q["hinge_distance_in"] = (c1 + 0.1, c2 + 0.1)  # D_C (same sign on both, as printed)
-    r1, r2 = q["horn_radius_in"]
-    q["horn_radius_in"] = (r1 + 0.1, r2 + 0.1)  # D_R (same sign on both, as printed)
-    q["servo_amp_gain"] = (1.025, 0.975)  # D_SA
-    pm("piston_area_in2", 0.01)  # D_Ap
-    a1, a2 = q["piston_area_in2"]
-    xmax, xmin = abs(q["stroke_max_in"]), abs(q["stroke_min_in"])
-    q["chamber1_neutral_volume_in3"] = (1.2 * a1 * xmin, 1.2 * a2 * xmin)  # same reading as thesis_nominal
-    q["chamber2_neutral_volume_in3"] = (1.2 * a1 * xmax, 1.2 * a2 * xmax)
-    pm("friction_lbf", 0.1)  # D_fric
-    pm("actuator_stiffness_lbf_per_in", 0.05)  # D_Ka
-    pm("piston_mass_lbf_s2_per_in", 0.01)  # D_Mp
-    pm("piston_damping_lbf_s_per_in", 0.01)  # D_Bp
-    pm("backlash_rad", 0.05)  # D_Blsh
-    pm("lug_stiffness_inlbf_per_rad", 0.05)  # D_Kl
-    return q
+    for key, (how, delta) in TOLERANCE_DELTAS.items():
+        signs = (1.0, 1.0 if key in FF_GEN_SAME_SIGN else -1.0)
+        q[key] = tuple(x * (1 + s * delta) if how == "rel" else x + s * delta for x, s in zip(q[key], signs))
+    return with_neutral_chamber_volumes(q)
 
 
 def thesis_force_fight() -> dict[str, Any]:

@@ -37,7 +37,7 @@ from .checks import integer as _integer
 from .checks import known_keys as _check_keys
 from .checks import number as _number
 from .checks import pair as _pair
-from .params import PlantParameters, calibrated, thesis_nominal
+from .params import TOLERANCE_DELTAS, PlantParameters, calibrated, thesis_nominal, with_neutral_chamber_volumes
 from .plant import failures as FL
 from .simulate import OMF
 
@@ -66,23 +66,7 @@ SEGMENT_FIELDS = {  # the fields each kind needs besides kind, start_s, duration
 }
 _OPTIONAL_SEGMENT_FIELDS = ("level_deg", "amplitude_deg", "f0_hz", "f1_hz", "sweep")
 
-# ff_gen.m (thesis Appendix): the parameters it perturbs and by how much. ("rel", d): x (1 +- d);
-# ("abs", d): x +- d. D_C and D_R are absolute 0.1 in, D_L0 too; the rest relative.
-TOLERANCE_DELTAS = {
-    "supply_loss_gain_psi_s_per_in3": ("rel", 0.10),  # D_Supply
-    "lvdt_gain": ("rel", 0.01),  # D_LVDT
-    "neutral_length_in": ("abs", 0.1),  # D_L0
-    "hinge_distance_in": ("abs", 0.1),  # D_C
-    "horn_radius_in": ("abs", 0.1),  # D_R
-    "servo_amp_gain": ("rel", 0.025),  # D_SA
-    "piston_area_in2": ("rel", 0.01),  # D_Ap (chamber volumes follow)
-    "friction_lbf": ("rel", 0.10),  # D_fric
-    "actuator_stiffness_lbf_per_in": ("rel", 0.05),  # D_Ka
-    "piston_mass_lbf_s2_per_in": ("rel", 0.01),  # D_Mp
-    "piston_damping_lbf_s_per_in": ("rel", 0.01),  # D_Bp
-    "backlash_rad": ("rel", 0.05),  # D_Blsh
-    "lug_stiffness_inlbf_per_rad": ("rel", 0.05),  # D_Kl
-}
+# ff_gen.m's parameters and deltas (hydro_env.params.TOLERANCE_DELTAS): each actuator draws within them
 TOLERANCE_NAMES = tuple(TOLERANCE_DELTAS)
 _TOLERANCE_MAY_BE_ZERO = ("supply_loss_gain_psi_s_per_in3", "friction_lbf", "piston_damping_lbf_s_per_in",
                           "backlash_rad")
@@ -541,15 +525,13 @@ class Scenario:
 
     def parameter_values(self, base: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """``base`` (default hydro_env.params.calibrated()) with the tolerance values applied; chamber
-        volumes recomputed from the areas as apply_force_fight_tolerances does. Validated."""
+        volumes recomputed from the areas (hydro_env.params.with_neutral_chamber_volumes, as ff_gen.m
+        does). Validated."""
         q = dict(calibrated() if base is None else base)
         for name, pair in self.tolerances.items():
             q[name] = tuple(pair)
         if "piston_area_in2" in self.tolerances:
-            a1, a2 = q["piston_area_in2"]
-            xmax, xmin = abs(q["stroke_max_in"]), abs(q["stroke_min_in"])
-            q["chamber1_neutral_volume_in3"] = (1.2 * a1 * xmin, 1.2 * a2 * xmin)
-            q["chamber2_neutral_volume_in3"] = (1.2 * a1 * xmax, 1.2 * a2 * xmax)
+            with_neutral_chamber_volumes(q)
         PlantParameters(q)  # raises ValueError naming the parameter
         return q
 
