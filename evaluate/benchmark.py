@@ -220,8 +220,8 @@ def outcome(scenario: Scenario, env, info: dict) -> dict:
     """The flat outcome of a finished flight of ``scenario`` in ``env`` (its last ``info``)."""
     first_pass = [None if t < 0 else float(t) for t in env.batch.passivated_at[0]]  # latched command times
     omf = scenario.omf
-    onset = None if omf is None else float(omf["onset_s"])
-    lane = None if omf is None else int(omf["lane"])
+    onset = None if omf is None else float(omf.onset_s)
+    lane = None if omf is None else int(omf.lane)
     passivated = [p is not None for p in first_pass]
     if omf is None:
         detected = wrong = early = False
@@ -233,9 +233,9 @@ def outcome(scenario: Scenario, env, info: dict) -> dict:
         wrong = passivated[2 - lane]
         false_pass = False
     return {
-        "seed": scenario.seed, "kind": None if omf is None else omf["kind"], "lane": lane, "onset_s": onset,
-        "frequency_hz": None if omf is None else float(omf["frequency_hz"]),
-        "amplitude": None if omf is None else float(omf["amplitude"]),
+        "seed": scenario.seed, "kind": None if omf is None else omf.kind, "lane": lane, "onset_s": onset,
+        "frequency_hz": None if omf is None else float(omf.frequency_hz),
+        "amplitude": None if omf is None else float(omf.amplitude),
         "flight_s": info["time_s"], "budget_used": float(info["budget_used"]),
         "passivated_1": passivated[0], "passivated_2": passivated[1],
         "detected": bool(detected), "detection_time_s": first_pass[lane - 1] if detected else None,

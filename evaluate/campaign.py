@@ -408,7 +408,7 @@ def run_shard(args) -> list[dict]:
         rows = []
         for label, r in fly_all(mons, sc, env).items():  # one shared flight until a monitor acts
             r.update(flight=i, condition=cond, draw=draw, monitor=label,
-                     waveform=None if sc.omf is None else sc.omf["waveform"])
+                     waveform=None if sc.omf is None else sc.omf.waveform)
             rows.append(r)
         spent = rows[0]["structure_spent"]  # the keep reference comes first
         for r in rows:

@@ -89,9 +89,9 @@ def fly_one(settings: dict, i: int, env=None, monitors_by_name: dict | None = No
     sc, actor, scale, p_act = flight(settings, i)
     omf = sc.omf
     rec = {"flight": i, "seed": sc.seed, "actor": actor, "tolerance_scale": scale,
-           "kind": None if omf is None else omf["kind"], "lane": None if omf is None else int(omf["lane"]),
-           "frequency_hz": None if omf is None else float(omf["frequency_hz"]),
-           "amplitude": None if omf is None else float(omf["amplitude"]),
+           "kind": None if omf is None else omf.kind, "lane": None if omf is None else int(omf.lane),
+           "frequency_hz": None if omf is None else float(omf.frequency_hz),
+           "amplitude": None if omf is None else float(omf.amplitude),
            "steps": 0, "flight_s": 0.0, "budget_used": None, "nan": False, "diverged": False, "exception": None,
            "detail": None}
     try:

@@ -1,12 +1,13 @@
 """Input checks shared by every module that validates user values (scenarios, parameter sets, the
 env, the fatigue model, campaign specs): a finite number in a range, an integer in a range, a choice
-among allowed values, a pair (low, high), a mapping with known keys.
+among allowed values, a pair (low, high), a mapping with known keys, a frozen dataclass from a dict.
 Each raises ValueError naming the value and what is allowed (a wrong type too: a string or a tuple
 where a number belongs is a bad value, not a TypeError)."""
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -92,3 +93,46 @@ def known_keys(where: str, d, allowed: Iterable[str], required: Iterable[str] = 
         if k not in d:
             raise ValueError(f"{where}: missing {noun} {k!r} ({noun}s: {allowed})")
 
+
+
+def dataclass_from_dict(cls, d: Mapping[str, Any], where: str, required: Iterable[str] | None = None):
+    """An instance of the frozen dataclass ``cls`` from a mapping of its fields (an instance passes
+    as it is). Unknown keys and missing ``required`` ones (default: the fields without a default;
+    an override must keep those) are refused naming the field, absent fields take their defaults,
+    then ``obj._check(where)`` validates and normalises, naming each field ``where.field``."""
+    if isinstance(d, cls):
+        return d
+    fields = dataclasses.fields(cls)
+    if required is None:
+        required = [f.name for f in fields
+                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    known_keys(where, d, [f.name for f in fields], required)
+    obj = cls.__new__(cls)
+    for f in fields:
+        if f.name in d:
+            v = d[f.name]
+        else:
+            v = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        object.__setattr__(obj, f.name, v)
+    obj._check(where)
+    return obj
+
+
+class Checked:
+    """Base of a frozen dataclass whose ``_check(where)`` validates and normalises its fields (naming
+    each ``where.field``): run on construction with the class's own name ``_WHERE``, and by
+    :meth:`from_dict` with the caller's (e.g. ``command[3]``), so that both give the same checks and
+    messages. ``_REQUIRED``: the keys a dict must have (None: the fields without a default)."""
+
+    _WHERE = "value"
+    _REQUIRED: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        self._check(self._WHERE)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str | None = None):
+        return dataclass_from_dict(cls, d, cls._WHERE if where is None else where, cls._REQUIRED)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)

@@ -217,7 +217,7 @@ class PlantBatch:
         scenario, p, x, d, cmd, hm, damaging = prepared
         self.x[i], self.d[i], self.lp[i] = x, d, p.lane
         self.fat[i] = F.kernel_rainflow_states(self.fat.shape[2] - F.STATE_HEADER)
-        omf = scenario.omf_object()
+        omf = scenario.omf
         if omf is not None:
             omf.write(self.d[i])
         self.scenarios[i] = scenario
@@ -231,11 +231,11 @@ class PlantBatch:
         self.cmd_pad[i, :n_in] = cmd
         self.hm_pad[i, :n_in] = hm
         o = scenario.omf
-        self.omf_onset_s[i] = np.inf if o is None else float(o["onset_s"])
-        self.omf_lane[i] = 0 if o is None else int(o["lane"])
-        self.omf_kind[i] = 0 if o is None else FL.FAILURE_TYPES[o["kind"]]
-        self.omf_frequency_hz[i] = 0.0 if o is None else float(o["frequency_hz"])
-        self.omf_amplitude[i] = 0.0 if o is None else float(o["amplitude"])
+        self.omf_onset_s[i] = np.inf if o is None else float(o.onset_s)
+        self.omf_lane[i] = 0 if o is None else int(o.lane)
+        self.omf_kind[i] = 0 if o is None else FL.FAILURE_TYPES[o.kind]
+        self.omf_frequency_hz[i] = 0.0 if o is None else float(o.frequency_hz)
+        self.omf_amplitude[i] = 0.0 if o is None else float(o.amplitude)
         self.damaging[i] = damaging
         self.diverged_state[i] = -1
         nz = scenario.noise

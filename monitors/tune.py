@@ -112,7 +112,7 @@ def record_flight(scenario) -> dict:
         t.append(info["time_s"])
         if term or trunc:
             break
-    return {"seed": scenario.seed, "omf": None if scenario.omf is None else dict(scenario.omf),
+    return {"seed": scenario.seed, "omf": scenario.omf,
             "obs": np.asarray(o, np.float32), "budget": np.asarray(b), "t": np.asarray(t)}
 
 
@@ -138,18 +138,18 @@ def replay_outcome(monitor, rec: dict) -> dict:
             k = i
             break
     omf, t, b = rec["omf"], rec["t"], rec["budget"]
-    out = {"seed": rec["seed"], "kind": None if omf is None else omf["kind"], "action": a,
+    out = {"seed": rec["seed"], "kind": None if omf is None else omf.kind, "action": a,
            "time_s": None if k is None else float(t[k]), "damaging": omf is not None and bool(b[-1] >= 1.0),
            "false": omf is None and a != 0, "wrong": False, "early": False, "detected": False, "caught": False,
            "latency_periods": float("nan")}
     if omf is not None and a:
-        right = a == omf["lane"]
+        right = a == omf.lane
         out["wrong"] = not right
-        out["early"] = right and t[k] < omf["onset_s"]
-        out["detected"] = right and t[k] >= omf["onset_s"]
+        out["early"] = right and t[k] < omf.onset_s
+        out["detected"] = right and t[k] >= omf.onset_s
         out["caught"] = out["detected"] and out["damaging"] and bool(b[k] < 1.0)
-        if out["detected"] and omf["kind"] != "spring_rupture":
-            out["latency_periods"] = float((t[k] - omf["onset_s"]) * omf["frequency_hz"])
+        if out["detected"] and omf.kind != "spring_rupture":
+            out["latency_periods"] = float((t[k] - omf.onset_s) * omf.frequency_hz)
     return out
 
 
@@ -197,7 +197,7 @@ def fusion_statistics(rec: dict, **kwargs) -> dict:
     end = t[-1] + 1.0
     if omf is not None and rec["budget"][-1] >= 1.0:
         end = t[int(np.argmax(rec["budget"] >= 1.0))] - 0.15
-    start = 0.3 if omf is None else omf["onset_s"]
+    start = 0.3 if omf is None else omf.onset_s
     amp, votes, ff = 0.0, [], []
     for i, obs in enumerate(rec["obs"]):
         mon.act(obs)
@@ -226,7 +226,7 @@ def tune_fusion(n: int = 400, jobs: int = 2, sweeps=None) -> dict:
     print(f"dev suite: {n} flights recorded ({len(healthy)} healthy, {len(records) - len(healthy)} OMF, "
           f"{len(damaging)} damaging) in {time.time() - t0:.0f} s", flush=True)
     hs = [fusion_statistics(r) for r in healthy]
-    ds = [(fusion_statistics(r)["fight_amplitude_lbf"], r["omf"]["kind"]) for r in damaging]
+    ds = [(fusion_statistics(r)["fight_amplitude_lbf"], r["omf"].kind) for r in damaging]
     top = sorted(h["fight_amplitude_lbf"] for h in hs)[::-1][:3]
     vtop = sorted(h["vote_held"] for h in hs)[::-1][:3]
     stop = sorted(h["stall_held_lbf"] for h in hs)[::-1][:3]

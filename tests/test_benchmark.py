@@ -53,7 +53,7 @@ def test_suites_are_fixed():
     assert len(sweep) == 7 * (1 + 3 + 3 + 3) + 1 + 7 * 4
     assert B.suite_hash(sweep[:71]) == "7202e8fa3ed3725f"  # the grid before the small liquid rows was appended
     assert B.suite_hash(sweep) == "443916e424175e8b"
-    assert sorted({s.omf["amplitude"] for s in sweep[71:]}) == [0.1, 0.2, 0.3, 0.5]
+    assert sorted({s.omf.amplitude for s in sweep[71:]}) == [0.1, 0.2, 0.3, 0.5]
 
 
 def test_large_and_stress_suites_are_fixed_and_held_out():
@@ -69,10 +69,10 @@ def test_large_and_stress_suites_are_fixed_and_held_out():
     assert not (seeds[0] & seeds[1]) and not (seeds[0] & seeds[2]) and not (seeds[1] & seeds[2])
     assert not {s.fingerprint() for s in stress} & {s.fingerprint() for s in stress_dev}
     fam = family_of(stress)
-    kinds = {f: {s.omf["kind"] for s, g in zip(stress, fam) if g == f and s.omf} for f in STRESS_FAMILIES}
+    kinds = {f: {s.omf.kind for s, g in zip(stress, fam) if g == f and s.omf} for f in STRESS_FAMILIES}
     assert kinds["small_liquid"] == {"electrical_liquid"} and kinds["spring_manoeuvre"] == {"spring_rupture"}
-    assert all(s.omf["frequency_hz"] >= 30.0 for s, g in zip(stress, fam) if g == "hf_solid")
-    assert all(0.25 <= s.omf["amplitude"] <= 2.0 for s, g in zip(stress, fam) if g == "small_liquid")
+    assert all(s.omf.frequency_hz >= 30.0 for s, g in zip(stress, fam) if g == "hf_solid")
+    assert all(0.25 <= s.omf.amplitude <= 2.0 for s, g in zip(stress, fam) if g == "small_liquid")
     with pytest.raises(ValueError, match="unknown suite"):
         B.suite_scenarios("train")
 
@@ -86,7 +86,7 @@ def test_bad_monitor_names():
 
 def test_keep_reference_marks_damaging_omfs():
     sweep = B.suite_scenarios("sweep")
-    pick = [s for s in sweep if s.omf["kind"] == "electrical_solid" and s.omf["frequency_hz"] in (1.0, 30.0)]
+    pick = [s for s in sweep if s.omf.kind == "electrical_solid" and s.omf.frequency_hz in (1.0, 30.0)]
     out = B.run_suite(pick, ["keep"], jobs=1, progress=False)
     by_f = {o["frequency_hz"]: o for o in out}
     assert by_f[1.0]["damaging"] and not by_f[30.0]["damaging"]  # thesis: 0.3 .. 13 Hz band, not 30 Hz

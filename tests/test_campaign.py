@@ -100,10 +100,10 @@ def test_layout_is_index_addressable():
     alls = C.scenarios(s)
     assert [lay.scenario(i)[0] for i in (7, 2, 11)] == [alls[7], alls[2], alls[11]]  # any order, same flights
     assert C.scenarios(s) == alls
-    kinds = [None if x.omf is None else x.omf["kind"] for x in alls]
+    kinds = [None if x.omf is None else x.omf.kind for x in alls]
     assert kinds.count(None) == 2 and kinds.count("spring_rupture") == 2
     # one tolerance draw = one base scenario for every grid point (common random numbers)
-    d0 = [x for x in alls if x.omf is not None and x.omf["kind"] == "electrical_liquid"]
+    d0 = [x for x in alls if x.omf is not None and x.omf.kind == "electrical_liquid"]
     assert d0[0].tolerances == d0[2].tolerances and d0[0].tolerances != d0[1].tolerances
     # another seed, other draws; the hash follows what decides results, not where it runs
     assert C.scenarios(spec(seed=4))[0].tolerances != alls[0].tolerances

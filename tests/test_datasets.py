@@ -43,9 +43,9 @@ def test_record_load_labels_card_and_replay(dpath, fmt):
         if sc.omf is None:
             assert not inf["omf_active"].any() and np.all(inf["omf_kind"] == 0) and np.all(inf["omf_lane"] == 0)
         else:
-            assert np.array_equal(inf["omf_active"], inf["time_s"] >= sc.omf["onset_s"])
-            assert hydro_env.OMF_KIND_NAMES[inf["omf_kind"][0]] == sc.omf["kind"]
-            assert np.all(inf["omf_lane"] == sc.omf["lane"])
+            assert np.array_equal(inf["omf_active"], inf["time_s"] >= sc.omf.onset_s)
+            assert hydro_env.OMF_KIND_NAMES[inf["omf_kind"][0]] == sc.omf.kind
+            assert np.all(inf["omf_lane"] == sc.omf.lane)
         assert ep.rewards.sum() == pytest.approx(sum(inf[f"reward_{t}"][1:].sum() for t in
                                                      ("damage", "false_passivation", "structure", "surface_lost")))
         assert np.array_equal(D.replay(ds, i), ep.observations)  # bit for bit

@@ -225,8 +225,8 @@ def test_info_has_one_flat_schema_on_healthy_and_omf_flights():
             assert (info["omf_lane"], info["omf_kind"], info["omf_present"], info["damaging"]) == (0, 0, False, 0)
             assert info["omf_onset_s"] == np.inf and info["omf_frequency_hz"] == info["omf_amplitude"] == 0.0
         else:
-            assert info["omf_lane"] == omf["lane"] and hydro_env.OMF_KIND_NAMES[info["omf_kind"]] == omf["kind"]
-            assert info["omf_onset_s"] == omf["onset_s"] and info["omf_active"] == (info["time_s"] >= omf["onset_s"])
+            assert info["omf_lane"] == omf.lane and hydro_env.OMF_KIND_NAMES[info["omf_kind"]] == omf.kind
+            assert info["omf_onset_s"] == omf.onset_s and info["omf_active"] == (info["time_s"] >= omf.onset_s)
             assert info["damaging"] in (0, 1)  # kept to its end: known
         assert info["detection_time_s"] == np.inf and not info["diverged"] and info["diverged_state"] == -1
     assert seen == {True, False}

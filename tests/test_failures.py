@@ -102,8 +102,15 @@ def test_bad_failure_inputs():
         OMF("electrical_solid", 1, 0.0, 1.0, float("nan"))
     with pytest.raises(ValueError, match="waveform"):
         OMF("electrical_solid", 1, 0.0, 1.0, 1.0, "sawtooth")
+    # the one check of an OMF (hydro_env/scenarios/omf.py): the limits a scenario's OMF has too
+    with pytest.raises(ValueError, match=r"OMF\.amplitude \(in\) = 100.0 is outside the allowed range \[0.0, 2.0\]"):
+        OMF("lvdt_solid", 1)  # the default 100 is an electrical amplitude (mA)
+    with pytest.raises(ValueError, match=r"OMF\.frequency_hz = 300.0 is outside the allowed range \(0.0, 250.0\]"):
+        OMF("electrical_solid", 1, 0.0, 300.0)
+    with pytest.raises(ValueError, match=r"omf\.onset_s = 5.0 is outside the allowed range \[0.0, 2.0\]"):
+        OMF("electrical_solid", 1, 5.0).within(2.0, "omf")
     with pytest.raises(ValueError, match="one OMF per lane"):
-        simulate(P, 0.0, 0.0, 0.01, failures=[OMF("electrical_solid", 1), OMF("lvdt_solid", 1)])
+        simulate(P, 0.0, 0.0, 0.01, failures=[OMF("electrical_solid", 1), OMF("lvdt_solid", 1, amplitude=0.02)])
     with pytest.raises(ValueError, match="passivations"):
         simulate(P, 0.0, 0.0, 0.01, passivations={3: 0.1})
 

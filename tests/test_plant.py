@@ -142,9 +142,9 @@ def test_parameter_lists_are_pairs():
 def test_omf_and_durations_are_checked_before_any_allocation():
     from hydro_env import OMF
     from hydro_env.scenarios import Scenario, ScenarioGenerator
-    with pytest.raises(ValueError, match=r"OMF lane must be an integer in \[1, 2\], got 1.0"):
+    with pytest.raises(ValueError, match=r"OMF\.lane must be an integer in \[1, 2\], got 1.0"):
         OMF("electrical_solid", lane=1.0)
-    with pytest.raises(ValueError, match=r"OMF frequency_hz must be a finite number in \(0.0, inf\], got '3'"):
+    with pytest.raises(ValueError, match=r"OMF\.frequency_hz must be a finite number in \(0.0, 250.0\], got '3'"):
         OMF("electrical_solid", frequency_hz="3")
     p = PlantParameters()
     with pytest.raises(ValueError, match=r"duration_s = 1000000000.0 is outside the allowed range \(0.0, 3600.0\]"):

@@ -35,7 +35,7 @@ def test_both_healthy_and_omf_scenarios_round_trip():
     faulty = next(s for s in SAMPLES if not s.healthy)
     for s in (healthy, faulty):
         assert as_scenario(s.to_json()) == s and as_scenario(s.to_dict()) == s and as_scenario(s) is s
-    assert Scenario.from_json(faulty.to_json()).omf_object() == faulty.omf_object()
+    assert Scenario.from_json(faulty.to_json()).omf == faulty.omf and isinstance(faulty.omf, OMF)
 
 
 def test_a_scenario_is_immutable():
@@ -56,7 +56,7 @@ def test_hand_written_scenario_from_plain_dicts():
                 "waveform": "square"},
     })
     assert s.command[0] == Segment("step", 0.0, 1.0, level_deg=5.0)
-    assert s.omf_object() == OMF("electrical_solid", 2, 1.0, 50.0, 100.0, "square", 0.0)
+    assert s.omf == OMF("electrical_solid", 2, 1.0, 50.0, 100.0, "square", 0.0)
     assert s.noise == SensorNoise() and s.tolerances == {}
     assert Scenario.from_json(s.to_json()) == s
 
@@ -75,7 +75,7 @@ def test_seed_zero_is_pinned():
     """Cross-machine / cross-version reproducibility: fails if the generator's defaults or draw order
     change (then re-pin on purpose, and say so: saved suites replay differently)."""
     s = GEN.sample(0)
-    assert s.omf["kind"] == "spring_rupture" and s.omf["onset_s"] == 3.053233
+    assert s.omf.kind == "spring_rupture" and s.omf.onset_s == 3.053233
     assert s.command[0].kind == "sine_sweep" and s.command[0].f1_hz == 4.217822358
     assert s.tolerances["lvdt_gain"] == (0.9964274964, 0.9963374922)
     assert s.fingerprint() == "2dc5020f8db4843efb13f04c7e348d267dcc1b93965c4b60406214486c15981a"
@@ -179,7 +179,7 @@ def test_healthy_share_is_within_three_sigma():
 
 
 def test_omf_frequencies_are_log_uniform_over_0p1_to_100_hz():
-    f = np.array([o["frequency_hz"] for o in OMFS if o["kind"] != "spring_rupture"])
+    f = np.array([o.frequency_hz for o in OMFS if o.kind != "spring_rupture"])
     assert len(f) > 600 and f.min() >= 0.1 and f.max() <= 100.0
     x = np.sort(np.log10(f))
     assert abs(np.median(x) - 0.5) < 0.1  # median near 3.16 Hz
@@ -200,25 +200,25 @@ def test_omf_fields_follow_the_settings():
         o = s.omf
         if o is None:
             continue
-        kinds[o["kind"]] = kinds.get(o["kind"], 0) + 1
-        assert 0.1 * s.duration_s - 1e-6 <= o["onset_s"] <= 0.6 * s.duration_s + 1e-6
-        assert o["lane"] in (1, 2) and o["waveform"] in ("square", "sine", "triangle")
-        if o["kind"] == "spring_rupture":
-            assert o["amplitude"] == 0.0
+        kinds[o.kind] = kinds.get(o.kind, 0) + 1
+        assert 0.1 * s.duration_s - 1e-6 <= o.onset_s <= 0.6 * s.duration_s + 1e-6
+        assert o.lane in (1, 2) and o.waveform in ("square", "sine", "triangle")
+        if o.kind == "spring_rupture":
+            assert o.amplitude == 0.0
         else:
-            lo, hi = ranges[o["kind"]]
-            assert lo <= o["amplitude"] <= hi
-        assert s.omf_object() == OMF(**o)
+            lo, hi = ranges[o.kind]
+            assert lo <= o.amplitude <= hi
+        assert OMF.from_dict(o.to_dict()) == o and s.failures() == (o,)
     n = sum(kinds.values())
     assert set(kinds) == {"electrical_solid", "electrical_liquid", "lvdt_solid", "lvdt_liquid", "spring_rupture"}
     for k, c in kinds.items():  # equal weights
         assert abs(c / n - 0.2) <= 3 * math.sqrt(0.2 * 0.8 / n), k
-    lanes = [o["lane"] for o in OMFS]
+    lanes = [o.lane for o in OMFS]
     assert abs(np.mean(lanes) - 1.5) <= 3 * 0.5 / math.sqrt(len(lanes))
-    amp = np.log10([o["amplitude"] for o in OMFS if o["kind"] == "electrical_liquid"])
+    amp = np.log10([o.amplitude for o in OMFS if o.kind == "electrical_liquid"])
     assert abs(np.median(amp) - 0.5 * (math.log10(0.25) + math.log10(8.0))) < 0.15  # log-uniform
     only = ScenarioGenerator(healthy_fraction=0.0, omf_kind_weights={"lvdt_liquid": 1.0}, lanes=(2,))
-    assert all(only.sample(s).omf["kind"] == "lvdt_liquid" and only.sample(s).omf["lane"] == 2 for s in range(20))
+    assert all(only.sample(s).omf.kind == "lvdt_liquid" and only.sample(s).omf.lane == 2 for s in range(20))
 
 
 # ---------------------------------------------------------------------------- tolerances
@@ -384,7 +384,7 @@ def test_bad_scenario_inputs_raise_value_error_naming_the_field(make, field):
 
 
 def test_the_valid_baseline_of_the_bad_inputs_is_valid():
-    assert _sc().omf["kind"] == "electrical_liquid" and _seg().command[0].level_deg == 5.0
+    assert _sc().omf.kind == "electrical_liquid" and _seg().command[0].level_deg == 5.0
 
 
 BAD_SETTINGS = [
@@ -442,7 +442,7 @@ def test_a_sampled_scenario_runs_through_simulate(kind):
     healthy = simulate(params, cmd, hm, s.duration_s, decimation=50)
     assert np.all(np.isfinite(res.table)) and np.abs(res["surface_deg"]).max() < 30.0
     assert np.array_equal(res["command_deg"][-1:], cmd[-1:])  # the array reached the plant unchanged
-    t, lane = res["time_s"], s.omf["lane"]
-    before, after = t < s.omf["onset_s"] - 1e-9, t > s.omf["onset_s"] + 0.01
+    t, lane = res["time_s"], s.omf.lane
+    before, after = t < s.omf.onset_s - 1e-9, t > s.omf.onset_s + 0.01
     assert np.array_equal(res.table[before], healthy.table[before])
     assert not np.allclose(res[f"servo_current_ma_{lane}"][after], healthy[f"servo_current_ma_{lane}"][after])

@@ -14,9 +14,9 @@ def test_flights_cover_the_edges():
     assert [a for _, a, _, _ in fl[:7]] == S.actors() and set(S.actors()) >= {"random", "keep", "fusion"}
     scales = [s for _, _, s, _ in fl]
     assert 0.0 <= min(scales) and max(scales) <= S.MAX_TOLERANCE_SCALE and max(scales) > 3.0
-    kinds = {sc.omf["kind"] for sc, *_ in fl if sc.omf is not None}
+    kinds = {sc.omf.kind for sc, *_ in fl if sc.omf is not None}
     assert kinds == {"electrical_solid", "electrical_liquid", "lvdt_solid", "lvdt_liquid", "spring_rupture"}
-    elec = [sc.omf["amplitude"] for sc, *_ in fl if sc.omf is not None and sc.omf["kind"].startswith("electrical")]
+    elec = [sc.omf.amplitude for sc, *_ in fl if sc.omf is not None and sc.omf.kind.startswith("electrical")]
     assert max(elec) > 100.0  # beyond the default generator's 100 mA: towards the 1000 mA maximum
     assert fl[5][0] == S.flight(st, 5)[0]  # flight i from the settings and i alone
     with pytest.raises(ValueError, match=r"soak n_flights \(--n\) must be an integer in \[1, 10000000\], got 0"):

@@ -126,11 +126,11 @@ def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, 
                 continue
         omf = [sc.omf for sc in chunk]
         parts.append(Flights(
-            fr, np.minimum(n_frames, fr.shape[1]), np.array([0 if o is None else int(o["lane"]) for o in omf]),
-            np.array([KIND_CODE[None if o is None else o["kind"]] for o in omf]),
-            np.array([math.inf if o is None else float(o["onset_s"]) for o in omf]),
-            np.array([0.0 if o is None else float(o["amplitude"]) for o in omf]),
-            np.array([0.0 if o is None else float(o["frequency_hz"]) for o in omf]),
+            fr, np.minimum(n_frames, fr.shape[1]), np.array([0 if o is None else int(o.lane) for o in omf]),
+            np.array([KIND_CODE[None if o is None else o.kind] for o in omf]),
+            np.array([math.inf if o is None else float(o.onset_s) for o in omf]),
+            np.array([0.0 if o is None else float(o.amplitude) for o in omf]),
+            np.array([0.0 if o is None else float(o.frequency_hz) for o in omf]),
             budget, np.array([o is not None for o in omf]) & (budget.max(axis=1) >= 1.0),
             np.array([sc.seed for sc in chunk], dtype=np.int64), np.array([family] * n)))
         if progress:

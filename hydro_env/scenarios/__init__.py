@@ -5,8 +5,9 @@ A :class:`Scenario` is everything one flight needs, as data: the surface command
 (:class:`HingeMoment`), per-actuator tolerance values drawn around the thesis set (``ff_gen.m``),
 sensor noise and quantisation (:class:`SensorNoise`) and at most one OMF (thesis 4.3), or none for a
 healthy flight. It turns into per-frame arrays (:meth:`Scenario.command_deg`,
-:meth:`Scenario.hinge_moment_inlbf`), a parameter set (:meth:`Scenario.parameter_values`) and a
-:class:`OMF` (:meth:`Scenario.omf_object`), and round-trips through JSON exactly.
+:meth:`Scenario.hinge_moment_inlbf`) and a parameter set (:meth:`Scenario.parameter_values`); its
+``omf`` is an :class:`OMF` (``simulate(failures=scenario.failures())``). It round-trips through JSON
+exactly.
 
 :class:`ScenarioGenerator` draws scenarios from a seed with ``numpy.random.default_rng`` only
 (one independent stream per part, so changing e.g. the manoeuvre mix leaves the OMF draws alone);

@@ -17,7 +17,7 @@ from ..checks import integer as _integer
 from ..checks import number as _number
 from ..checks import pair as _pair
 from ..params import TOLERANCE_DELTAS, thesis_nominal
-from .omf import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF_KINDS, WAVEFORMS
+from .omf import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF, OMF_KINDS, WAVEFORMS
 from .scenario import Scenario
 from .segments import (COMMAND_MAX_DEG, COMMAND_MIN_DEG, DEFAULT_HM_LIMIT_INLBF, MAX_HINGE_MOMENT_INLBF,
                        MAX_SWEEP_FREQUENCY_HZ, RATE_LIMIT_DEG_S, SEGMENT_KINDS, FrozenDict, HingeMoment, Segment,
@@ -160,9 +160,7 @@ class ScenarioGenerator:
         _set(self, "amplitude_ranges", FrozenDict(out))
         _set(self, "waveform_weights", _weights(n + "waveform_weights", self.waveform_weights, WAVEFORMS))
         _set(self, "tolerance_scale", _number(n + "tolerance_scale", self.tolerance_scale, 0.0, MAX_TOLERANCE_SCALE))
-        nz = self.noise
-        _set(self, "noise", SensorNoise.from_dict(dataclasses.asdict(nz) if isinstance(nz, SensorNoise) else nz,
-                                                  n + "noise"))
+        _set(self, "noise", SensorNoise.from_dict(self.noise, n + "noise"))
         _set(self, "manoeuvre_weights", _weights(n + "manoeuvre_weights", self.manoeuvre_weights, SEGMENT_KINDS))
         seg = _pair(n + "segment_duration_range_s", self.segment_duration_range_s, 0.0, self.duration_s)
         if seg[0] <= 0:
@@ -303,7 +301,7 @@ class ScenarioGenerator:
             out[name] = tuple(min(hi, max(lo, _r(mid + half * x))) for x in u)
         return FrozenDict(out)
 
-    def _sample_omf(self, rng: np.random.Generator) -> FrozenDict:
+    def _sample_omf(self, rng: np.random.Generator) -> OMF:
         # every draw always made, in this order, whatever the kind
         kind = _pick(rng, self.omf_kind_weights, OMF_KINDS)
         lane = self.lanes[min(len(self.lanes) - 1, int(rng.random() * len(self.lanes)))]
@@ -319,5 +317,4 @@ class ScenarioGenerator:
             amp = _r(10.0 ** (math.log10(lo) + (math.log10(hi) - math.log10(lo)) * u_amp)) if hi > lo else lo
             amp = min(hi, max(lo, amp))
             freq = min(self.frequency_range_hz[1], max(self.frequency_range_hz[0], freq))
-        return FrozenDict({"kind": kind, "lane": lane, "onset_s": min(onset, self.duration_s), "frequency_hz": freq,
-                           "amplitude": amp, "waveform": waveform, "phase_rad": phase})
+        return OMF(kind, lane, min(onset, self.duration_s), freq, amp, waveform, phase)

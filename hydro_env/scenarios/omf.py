@@ -2,11 +2,12 @@
 is written into the plant's memory (hydro_env.plant.failures injects it)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import integer, number
+from ..checks import Checked, choice, integer, number
 from ..plant import failures as FL
 from ..plant import layout as L
 
@@ -19,10 +20,13 @@ WAVEFORMS = tuple(FL.WAVEFORMS)
 
 
 @dataclass(frozen=True)
-class OMF:
-    """One oscillatory malfunction (hydro_env.plant.failures): ``kind`` in
-    electrical_solid | electrical_liquid | lvdt_solid | lvdt_liquid | spring_rupture; ``lane`` 1 or 2;
-    ``amplitude`` in mA (electrical) or in (LVDT), unused for a spring rupture."""
+class OMF(Checked):
+    """One oscillatory malfunction (hydro_env.plant.failures): ``kind`` one of :data:`OMF_KINDS`;
+    ``lane`` 1 or 2; ``onset_s``; ``frequency_hz`` in (0, 250] Hz; ``amplitude`` in mA (electrical)
+    or in (LVDT) up to ``MAX_OMF_AMPLITUDE[kind]``, unused for a spring rupture; ``waveform`` one
+    of :data:`WAVEFORMS`; ``phase_rad`` within +-2 pi. Checked and normalised on construction (the
+    one check of an OMF: :meth:`within` adds the onset against a flight's duration); JSON-plain
+    through :meth:`to_dict` / :meth:`from_dict`, where every field but ``phase_rad`` is required."""
 
     kind: str
     lane: int = 1
@@ -32,17 +36,28 @@ class OMF:
     waveform: str = "square"
     phase_rad: float = 0.0
 
-    def __post_init__(self):
-        kinds = sorted(k for k in FL.FAILURE_TYPES if k != "none")
-        if not isinstance(self.kind, str) or self.kind not in kinds:
-            raise ValueError(f"OMF kind {self.kind!r} unknown; allowed: {kinds}")
-        integer("OMF lane", self.lane, 1, 2)
-        if not isinstance(self.waveform, str) or self.waveform not in FL.WAVEFORMS:
-            raise ValueError(f"OMF waveform {self.waveform!r} unknown; allowed: {sorted(FL.WAVEFORMS)}")
-        number("OMF onset_s", self.onset_s, 0.0)
-        number("OMF frequency_hz", self.frequency_hz, 0.0, lo_open=True)
-        number("OMF amplitude", self.amplitude, 0.0)
-        number("OMF phase_rad", self.phase_rad)
+    _WHERE = "OMF"
+    _REQUIRED = ("kind", "lane", "onset_s", "frequency_hz", "amplitude", "waveform")  # a dict's: all but the phase
+
+    def _check(self, where: str) -> None:
+        kind = choice(f"{where}.kind", self.kind, OMF_KINDS)
+        unit = "mA" if kind.startswith("electrical") else "in"
+        checked = {
+            "lane": integer(f"{where}.lane", self.lane, 1, 2),
+            "onset_s": number(f"{where}.onset_s", self.onset_s, 0.0),
+            "frequency_hz": number(f"{where}.frequency_hz", self.frequency_hz, 0.0, MAX_OMF_FREQUENCY_HZ,
+                                   lo_open=True),
+            "amplitude": number(f"{where}.amplitude ({unit})", self.amplitude, 0.0, MAX_OMF_AMPLITUDE[kind]),
+            "waveform": choice(f"{where}.waveform", self.waveform, WAVEFORMS),
+            "phase_rad": number(f"{where}.phase_rad", self.phase_rad, -2 * math.pi, 2 * math.pi),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+    def within(self, duration_s: float, where: str = "OMF") -> "OMF":
+        """This OMF if its onset lies within a flight of ``duration_s``, else ValueError."""
+        number(f"{where}.onset_s", self.onset_s, 0.0, duration_s)
+        return self
 
     def write(self, d: np.ndarray) -> None:
         j = L.D_LANE0 + (self.lane - 1) * L.N_LANE_DISC

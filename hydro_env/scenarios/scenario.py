@@ -2,7 +2,6 @@
 one OMF), its checks, per-frame arrays, parameter set and exact JSON round trip."""
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -11,14 +10,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..checks import MAX_DURATION_S
-from ..checks import choice as _choice_of
+from ..checks import MAX_DURATION_S, Checked
 from ..checks import integer as _integer
 from ..checks import known_keys as _check_keys
 from ..checks import number as _number
 from ..checks import pair as _pair
 from ..params import TOLERANCE_DELTAS, PlantParameters, calibrated, with_neutral_chamber_volumes
-from .omf import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF, OMF_KINDS, WAVEFORMS
+from .omf import OMF
 from .segments import (COMMAND_MAX_DEG, COMMAND_MIN_DEG, FRAME_PERIOD_S, RATE_LIMIT_DEG_S, SEGMENT_KINDS, FrozenDict,
                        HingeMoment, Segment, SensorNoise, _set)
 
@@ -29,36 +27,11 @@ _TOLERANCE_MAY_BE_ZERO = ("supply_loss_gain_psi_s_per_in3", "friction_lbf", "pis
 _EPS_S = 1e-9
 
 
-def _omf_dict(d, duration_s: float, where: str = "omf") -> FrozenDict | None:
-    if d is None:
-        return None
-    if isinstance(d, OMF):
-        d = dataclasses.asdict(d)
-    names = [f.name for f in dataclasses.fields(OMF)]
-    _check_keys(where, d, names)
-    for f in names:
-        if f not in d and f != "phase_rad":
-            raise ValueError(f"{where}: missing field {f!r} (fields: {names})")
-    kind = _choice_of(f"{where}.kind", d["kind"], OMF_KINDS)
-    out = {
-        "kind": kind,
-        "lane": _integer(f"{where}.lane", d["lane"], 1, 2),
-        "onset_s": _number(f"{where}.onset_s", d["onset_s"], 0.0, duration_s),
-        "frequency_hz": _number(f"{where}.frequency_hz", d["frequency_hz"], 0.0, MAX_OMF_FREQUENCY_HZ, lo_open=True),
-        "amplitude": _number(f"{where}.amplitude ({'mA' if kind.startswith('electrical') else 'in'})",
-                             d["amplitude"], 0.0, MAX_OMF_AMPLITUDE[kind]),
-        "waveform": _choice_of(f"{where}.waveform", d["waveform"], WAVEFORMS),
-        "phase_rad": _number(f"{where}.phase_rad", d.get("phase_rad", 0.0), -2 * math.pi, 2 * math.pi),
-    }
-    return FrozenDict(out)
-
-
-_SCENARIO_FIELDS = ("seed", "duration_s", "command", "hinge_moment", "tolerances", "noise", "omf")
-
-
 @dataclass(frozen=True)
-class Scenario:
-    """One flight as data. ``omf`` None = healthy. See the module docstring and docs in the fields."""
+class Scenario(Checked):
+    """One flight as data (hydro_env.scenarios describes the parts). ``omf`` None = healthy. The
+    parts may be given as their dicts (the JSON form); errors name the fields from the top (``seed``,
+    ``command[2].level_deg``, ``omf.lane``)."""
 
     seed: int = 0
     duration_s: float = 10.0
@@ -66,29 +39,27 @@ class Scenario:
     hinge_moment: HingeMoment = field(default_factory=HingeMoment)
     tolerances: Mapping[str, tuple[float, float]] = field(default_factory=FrozenDict)
     noise: SensorNoise = field(default_factory=SensorNoise)
-    omf: Mapping[str, Any] | None = None
+    omf: OMF | None = None  # an OMF's dict (OMF.to_dict) is taken too
 
-    def __post_init__(self):
+    _WHERE = "scenario"
+
+    def _check(self, where: str) -> None:
         _set(self, "seed", _integer("seed", self.seed, 0, 2 ** 63 - 1))
         dur = _number("duration_s", self.duration_s, 0.0, MAX_DURATION_S, lo_open=True)
         _set(self, "duration_s", dur)
         if isinstance(self.command, (str, bytes, Mapping)) or not isinstance(self.command, Sequence):
-            raise ValueError(f"command must be a sequence of segments (kinds {list(SEGMENT_KINDS)}), "
+            raise ValueError(f"command must be a list of segments (kinds {list(SEGMENT_KINDS)}), "
                              f"got {type(self.command).__name__}")
-        segs = tuple(Segment.from_dict(dataclasses.asdict(s) if isinstance(s, Segment) else s, f"command[{i}]")
-                     for i, s in enumerate(self.command))
-        _set(self, "command", segs)
+        _set(self, "command", tuple(Segment.from_dict(s, f"command[{i}]") for i, s in enumerate(self.command)))
         self._check_command()
-        hm = self.hinge_moment
-        hm = HingeMoment.from_dict(dataclasses.asdict(hm) if isinstance(hm, HingeMoment) else hm)
+        hm = HingeMoment.from_dict(self.hinge_moment)
         if hm.gust_start_s + hm.gust_duration_s > dur + _EPS_S:
             raise ValueError(f"hinge_moment: the gust window [{hm.gust_start_s}, "
                              f"{hm.gust_start_s + hm.gust_duration_s}] s must lie within [0, duration_s = {dur}]")
         _set(self, "hinge_moment", hm)
         _set(self, "tolerances", self._check_tolerances(self.tolerances))
-        nz = self.noise
-        _set(self, "noise", SensorNoise.from_dict(dataclasses.asdict(nz) if isinstance(nz, SensorNoise) else nz))
-        _set(self, "omf", _omf_dict(self.omf, dur))
+        _set(self, "noise", SensorNoise.from_dict(self.noise))
+        _set(self, "omf", None if self.omf is None else OMF.from_dict(self.omf, "omf").within(dur, "omf"))
 
     def _check_command(self):
         level, prev_end = 0.0, 0.0
@@ -139,20 +110,8 @@ class Scenario:
             "hinge_moment": self.hinge_moment.to_dict(),
             "tolerances": {k: list(v) for k, v in self.tolerances.items()},
             "noise": self.noise.to_dict(),
-            "omf": None if self.omf is None else dict(self.omf),
+            "omf": None if self.omf is None else self.omf.to_dict(),
         }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Scenario":
-        _check_keys("scenario", d, _SCENARIO_FIELDS)
-        kw = dict(d)
-        if "command" in kw:
-            cmd = kw["command"]
-            if isinstance(cmd, (str, bytes, Mapping)) or not isinstance(cmd, Sequence):
-                raise ValueError(f"command must be a list of segments (kinds {list(SEGMENT_KINDS)}), "
-                                 f"got {type(cmd).__name__}")
-            kw["command"] = tuple(Segment.from_dict(s, f"command[{i}]") for i, s in enumerate(cmd))
-        return cls(**kw)
 
     def to_json(self, **kw) -> str:
         kw.setdefault("sort_keys", True)
@@ -247,12 +206,9 @@ class Scenario:
     def plant_parameters(self, base: Mapping[str, Any] | None = None) -> PlantParameters:
         return PlantParameters(self.parameter_values(base))
 
-    def omf_object(self) -> OMF | None:
-        return None if self.omf is None else OMF(**self.omf)
-
     def failures(self) -> tuple[OMF, ...]:
         """For simulate(failures=...)."""
-        return () if self.omf is None else (self.omf_object(),)
+        return () if self.omf is None else (self.omf,)
 
     def noise_rng(self) -> np.random.Generator:
         """The sensor-noise stream of this scenario (independent of the generator's draws)."""

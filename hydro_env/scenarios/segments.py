@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
+from ..checks import Checked
 from ..checks import choice as _choice_of
-from ..checks import known_keys as _check_keys
 from ..checks import number as _number
 from ..params import thesis_nominal
 
@@ -57,9 +57,8 @@ def _set(obj, name, value):
     object.__setattr__(obj, name, value)
 
 
-
 @dataclass(frozen=True)
-class Segment:
+class Segment(Checked):
     """One command manoeuvre (aircraft degrees, + = trailing edge down), see SEGMENT_FIELDS.
 
     ``hold`` keeps the current level; ``step`` jumps to ``level_deg``; ``ramp`` goes linearly from
@@ -77,8 +76,9 @@ class Segment:
     f0_hz: float | None = None
     f1_hz: float | None = None
     sweep: str | None = None
+    _WHERE = "segment"
 
-    def __post_init__(self, where: str = "segment"):
+    def _check(self, where: str) -> None:
         _choice_of(f"{where}.kind", self.kind, SEGMENT_KINDS)
         _set(self, "start_s", _number(f"{where}.start_s", self.start_s, 0.0))
         _set(self, "duration_s", _number(f"{where}.duration_s", self.duration_s, 0.0))
@@ -112,23 +112,9 @@ class Segment:
         d.update({f: getattr(self, f) for f in SEGMENT_FIELDS[self.kind]})
         return d
 
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any], where: str = "segment") -> "Segment":
-        if isinstance(d, Segment):
-            return d
-        _check_keys(where, d, ["kind", "start_s", "duration_s", *_OPTIONAL_SEGMENT_FIELDS])
-        for f in ("kind", "start_s", "duration_s"):
-            if f not in d:
-                raise ValueError(f"{where}: missing field {f!r}")
-        obj = cls.__new__(cls)
-        for f in dataclasses.fields(cls):
-            _set(obj, f.name, d.get(f.name))
-        obj.__post_init__(where)
-        return obj
-
 
 @dataclass(frozen=True)
-class HingeMoment:
+class HingeMoment(Checked):
     """Hinge-moment schedule (in.lbf, sign of eq 3.36: a negative HM opposes a positive command).
 
     HM(t) = -gain_inlbf_per_deg * command(t) + offset_inlbf + gust(t), clipped to +-limit_inlbf,
@@ -144,8 +130,9 @@ class HingeMoment:
     gust_start_s: float = 0.0
     gust_duration_s: float = 0.0
     limit_inlbf: float = DEFAULT_HM_LIMIT_INLBF
+    _WHERE = "hinge_moment"
 
-    def __post_init__(self, where: str = "hinge_moment"):
+    def _check(self, where: str) -> None:
         lim = _number(f"{where}.limit_inlbf", self.limit_inlbf, 0.0, MAX_HINGE_MOMENT_INLBF, lo_open=True)
         _set(self, "limit_inlbf", lim)
         _set(self, "gain_inlbf_per_deg", _number(f"{where}.gain_inlbf_per_deg", self.gain_inlbf_per_deg,
@@ -155,21 +142,6 @@ class HingeMoment:
                                                    -lim, lim))
         _set(self, "gust_start_s", _number(f"{where}.gust_start_s", self.gust_start_s, 0.0))
         _set(self, "gust_duration_s", _number(f"{where}.gust_duration_s", self.gust_duration_s, 0.0))
-
-    def to_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any], where: str = "hinge_moment") -> "HingeMoment":
-        if isinstance(d, HingeMoment):
-            return d
-        names = [f.name for f in dataclasses.fields(cls)]
-        _check_keys(where, d, names)
-        obj = cls.__new__(cls)
-        for f in dataclasses.fields(cls):
-            _set(obj, f.name, d.get(f.name, f.default))
-        obj.__post_init__(where)
-        return obj
 
     def evaluate_inlbf(self, time_s: np.ndarray, command_deg: np.ndarray) -> np.ndarray:
         hm = -self.gain_inlbf_per_deg * command_deg + self.offset_inlbf
@@ -182,7 +154,7 @@ class HingeMoment:
 
 
 @dataclass(frozen=True)
-class SensorNoise:
+class SensorNoise(Checked):
     """Measurement noise (std devs) and quantisation (quanta) of the observed signals; 0 = off.
 
     Defaults, a 12-14 bit ADC over each sensor's range: LVDT over +-2 in (the -1.5..+2 in stroke)
@@ -199,24 +171,11 @@ class SensorNoise:
     pressure_noise_psi: float = 1.5
     pressure_quantum_psi: float = 5000.0 / 2 ** 12
     current_noise_ma: float = 5.0e-3
+    _WHERE = "noise"
 
-    def __post_init__(self, where: str = "noise"):
+    def _check(self, where: str) -> None:
         for f in dataclasses.fields(self):
             _set(self, f.name, _number(f"{where}.{f.name}", getattr(self, f.name), 0.0))
-
-    def to_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any], where: str = "noise") -> "SensorNoise":
-        if isinstance(d, SensorNoise):
-            return d
-        _check_keys(where, d, [f.name for f in dataclasses.fields(cls)])
-        obj = cls.__new__(cls)
-        for f in dataclasses.fields(cls):
-            _set(obj, f.name, d.get(f.name, f.default))
-        obj.__post_init__(where)
-        return obj
 
     def apply(self, sensor: str, values, rng: np.random.Generator) -> np.ndarray:
         """``values`` + Gaussian noise, then rounded to the quantum; sensor: lvdt | pressure | current."""
