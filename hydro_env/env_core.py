@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import fatigue as F
+from .checks import number
 from .observe import N_NOISE, observe_batch
 from .outcome import DETECTION, flight_outcome, passivation_verdict
 from .params import PlantParameters
@@ -63,8 +64,7 @@ class RewardConfig:
 
     def __post_init__(self):
         for k, v in self.__dict__.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward {k} must be a finite number >= 0, got {v!r}")
+            number(f"reward {k}", v, 0.0)
 
 
 def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGHT,
@@ -218,7 +218,7 @@ class PlantBatch:
         scenario, p, x, d, cmd, hm, damaging = prepared
         self.x[i], self.d[i], self.lp[i] = x, d, p.lane
         self.fat[i] = F.kernel_rainflow_states(self.fat.shape[2] - F.STATE_HEADER)
-        omf = scenario.omf_object()
+        omf = scenario.omf
         if omf is not None:
             omf.write(self.d[i])
         self.scenarios[i] = scenario
@@ -232,11 +232,11 @@ class PlantBatch:
         self.cmd_pad[i, :n_in] = cmd
         self.hm_pad[i, :n_in] = hm
         o = scenario.omf
-        self.omf_onset_s[i] = np.inf if o is None else float(o["onset_s"])
-        self.omf_lane[i] = 0 if o is None else int(o["lane"])
-        self.omf_kind[i] = 0 if o is None else FL.FAILURE_TYPES[o["kind"]]
-        self.omf_frequency_hz[i] = 0.0 if o is None else float(o["frequency_hz"])
-        self.omf_amplitude[i] = 0.0 if o is None else float(o["amplitude"])
+        self.omf_onset_s[i] = np.inf if o is None else float(o.onset_s)
+        self.omf_lane[i] = 0 if o is None else int(o.lane)
+        self.omf_kind[i] = 0 if o is None else FL.FAILURE_TYPES[o.kind]
+        self.omf_frequency_hz[i] = 0.0 if o is None else float(o.frequency_hz)
+        self.omf_amplitude[i] = 0.0 if o is None else float(o.amplitude)
         self.damaging[i] = damaging
         self.diverged_state[i] = -1
         nz = scenario.noise

@@ -127,7 +127,7 @@ def test_signals_are_named_and_consistent():
     ({"leak_areas_in2": (1e-6,) * 4}, r"parameter 'leak_areas_in2' needs 5 values"),
     ({"friction_lbf": 150.0}, r"parameter 'friction_lbf' is per actuator: give a pair \(actuator 1, actuator 2\)"),
     ({"friction_lbf": (150.0, "a")}, r"parameter 'friction_lbf' \(actuator 2\) must be a finite number in \[0.0, inf\]"),
-    ({"integrator": 3}, r"parameter 'integrator' = 3; allowed: \('symplectic_euler'"),
+    ({"integrator": 3}, r"parameter 'integrator' = 3 is not allowed; allowed: \['symplectic_euler'"),
 ])
 def test_parameter_validation_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -142,9 +142,9 @@ def test_parameter_lists_are_pairs():
 def test_omf_and_durations_are_checked_before_any_allocation():
     from hydro_env import OMF
     from hydro_env.scenarios import Scenario, ScenarioGenerator
-    with pytest.raises(ValueError, match=r"OMF lane must be an integer in \[1, 2\], got 1.0"):
+    with pytest.raises(ValueError, match=r"OMF\.lane must be an integer in \[1, 2\], got 1.0"):
         OMF("electrical_solid", lane=1.0)
-    with pytest.raises(ValueError, match=r"OMF frequency_hz must be a finite number in \(0.0, inf\], got '3'"):
+    with pytest.raises(ValueError, match=r"OMF\.frequency_hz must be a finite number in \(0.0, 250.0\], got '3'"):
         OMF("electrical_solid", frequency_hz="3")
     p = PlantParameters()
     with pytest.raises(ValueError, match=r"duration_s = 1000000000.0 is outside the allowed range \(0.0, 3600.0\]"):

@@ -104,7 +104,7 @@ def record_flight(scenario) -> dict:
         t.append(info["time_s"])
         if term or trunc:
             break
-    return {"seed": scenario.seed, "omf": None if scenario.omf is None else dict(scenario.omf),
+    return {"seed": scenario.seed, "omf": scenario.omf,
             "obs": np.asarray(o, np.float32), "budget": np.asarray(b), "t": np.asarray(t)}
 
 
@@ -133,9 +133,9 @@ def replay_outcome(monitor, rec: dict) -> dict:
     omf, t, b = rec["omf"], rec["t"], rec["budget"]
     passivated_at = tuple(float(t[k]) if a == lane else None for lane in (1, 2))
     healthy = omf is None
-    out = flight_outcome(rec["seed"], None if healthy else omf["kind"], 0 if healthy else omf["lane"],
-                         math.inf if healthy else omf["onset_s"], 0.0 if healthy else omf["frequency_hz"],
-                         0.0 if healthy else omf["amplitude"], passivated_at, float(b[-1] if k is None else b[k]),
+    out = flight_outcome(rec["seed"], None if healthy else omf.kind, 0 if healthy else omf.lane,
+                         math.inf if healthy else omf.onset_s, 0.0 if healthy else omf.frequency_hz,
+                         0.0 if healthy else omf.amplitude, passivated_at, float(b[-1] if k is None else b[k]),
                          float(t[-1]))
     out["damaging"] = bool(not healthy and b[-1] >= 1.0)
     return out
@@ -178,7 +178,7 @@ def fusion_statistics(rec: dict, **kwargs) -> dict:
     end = t[-1] + 1.0
     if omf is not None and rec["budget"][-1] >= 1.0:
         end = t[int(np.argmax(rec["budget"] >= 1.0))] - 0.15
-    start = 0.3 if omf is None else omf["onset_s"]
+    start = 0.3 if omf is None else omf.onset_s
     amp, votes, ff = 0.0, [], []
     for i, obs in enumerate(rec["obs"]):
         mon.act(obs)
@@ -207,7 +207,7 @@ def tune_fusion(n: int = 400, jobs: int = 2, sweeps=None) -> dict:
     print(f"dev suite: {n} flights recorded ({len(healthy)} healthy, {len(records) - len(healthy)} OMF, "
           f"{len(damaging)} damaging) in {time.time() - t0:.0f} s", flush=True)
     hs = [fusion_statistics(r) for r in healthy]
-    ds = [(fusion_statistics(r)["fight_amplitude_lbf"], r["omf"]["kind"]) for r in damaging]
+    ds = [(fusion_statistics(r)["fight_amplitude_lbf"], r["omf"].kind) for r in damaging]
     top = sorted(h["fight_amplitude_lbf"] for h in hs)[::-1][:3]
     vtop = sorted(h["vote_held"] for h in hs)[::-1][:3]
     stop = sorted(h["stall_held_lbf"] for h in hs)[::-1][:3]
