@@ -46,7 +46,7 @@ def plant_speed(params: PlantParameters, seconds: float = 5.0, repeats: int = 3,
     cmd = 5.0 * np.sin(2 * np.pi * 1.0 * np.arange(n_frames) * ts)  # a 1 Hz, 5 deg manoeuvre
     hm = np.zeros(n_frames)
     dx, aux, work = K.new_work()
-    empty = np.zeros((0, K.N_SIG))
+    empty = np.zeros((0, L.N_SIG))
     x, d = params.initial_state()
     fat, model = (F.kernel_rainflow_states(), F.kernel_damage_models()) if fatigue else K.NO_FATIGUE
     K.advance_frames(x, d, params.lane, params.glob, fat, model, cmd[:2], hm[:2], dx, aux, work, empty, 0, 0)

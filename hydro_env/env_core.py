@@ -16,21 +16,19 @@ import numpy as np
 from numba import njit
 
 from . import fatigue as F
-from .observe import N_NOISE, observe_batch
+from .observe import observe_batch
 from .params import PlantParameters
 from .plant import kernel as K
 from .plant import failures as FL
 from .plant import layout as L
 
-# observation features per 500 Hz frame, and the fixed physical ranges that scale them to ~[-1, 1]
-FEATURES = ("lvdt_in_1", "lvdt_in_2", "delta_p_psi_1", "delta_p_psi_2", "current_cmd_ma_1", "current_cmd_ma_2",
-            "surface_cmd_deg", "mode_1", "mode_2")
-FEATURE_SCALE = np.array([2.0, 2.0, 3000.0, 3000.0, 8.0, 8.0, 25.0, 1.0, 1.0])
-N_FEATURES = len(FEATURES)
+# observation features per 500 Hz frame (layout.F_*), and the fixed physical ranges that scale them to ~[-1, 1]
+FEATURES = L.FEATURES
+FEATURE_SCALE = np.array(L.FEATURE_SCALE)
+N_FEATURES = L.N_FEATURES
 
-
-REWARD_TERMS = ("damage", "false_passivation", "structure", "surface_lost")
-DAMAGE_POINTS = ("rod_1", "lug_1", "rod_2", "lug_2")  # the four rupture points, in fatigue-counter order
+REWARD_TERMS = L.REWARD_TERMS
+DAMAGE_POINTS = L.DAMAGE_POINTS  # the four rupture points, in fatigue-counter order
 # OMF kind codes: OMF_KIND_NAMES[info["omf_kind"]]; 0 = no OMF
 OMF_KIND_NAMES = tuple(sorted(FL.FAILURE_TYPES, key=FL.FAILURE_TYPES.get))
 assert OMF_KIND_NAMES[0] == "none" and [FL.FAILURE_TYPES[k] for k in OMF_KIND_NAMES] == list(range(len(OMF_KIND_NAMES)))
@@ -40,15 +38,8 @@ DAMAGING_UNKNOWN = -1
 
 # The info of every step (single env, native batch, Gymnasium's sync/async vectors): the same keys at
 # every step of every flight, each a Python bool, int or float (a bool / int64 / float64 array in a
-# batch). The env docstring's "Info" table describes them.
-INFO_KEYS = (("time_s", float), ("budget", float), ("budget_used", float), ("damage_rate_per_s", float)) \
-    + tuple((f"damage_{p}", float) for p in DAMAGE_POINTS) \
-    + tuple((f"reward_{t}", float) for t in REWARD_TERMS) \
-    + (("passivated_1", bool), ("passivated_2", bool), ("detection_time_s", float), ("correct_isolation", bool),
-       ("omf_present", bool), ("omf_active", bool), ("omf_lane", int), ("omf_kind", int), ("omf_onset_s", float),
-       ("omf_frequency_hz", float), ("omf_amplitude", float), ("damaging", int), ("diverged", bool),
-       ("diverged_state", int), ("scenario_seed", int))
-assert [k for k, _t in INFO_KEYS].index("diverged_state") == 4 + len(DAMAGE_POINTS) + len(REWARD_TERMS) + 13
+# batch), in the info table's column order (layout.I_*). The env docstring's "Info" table describes them.
+INFO_KEYS = L.INFO_KEYS
 
 
 @dataclass(frozen=True)
@@ -98,11 +89,12 @@ def _score(damage_now, damage_prev, budget, passivated_at, false_pass, frame, n_
         damage_prev[i] = damage
         spent = damage / budget >= 1.0
         both = passivated_at[i, 0] >= 0.0 and passivated_at[i, 1] >= 0.0
-        terms[i, 0] = -w_damage * d_used[i]
-        terms[i, 1] = -w_false * (1.0 if false_pass[i] else 0.0)
-        terms[i, 2] = -w_structure * (1.0 if spent else 0.0)
-        terms[i, 3] = -w_surface * (1.0 if both else 0.0)
-        rewards[i] = terms[i, 0] + terms[i, 1] + terms[i, 2] + terms[i, 3]
+        terms[i, L.R_DAMAGE] = -w_damage * d_used[i]
+        terms[i, L.R_FALSE_PASSIVATION] = -w_false * (1.0 if false_pass[i] else 0.0)
+        terms[i, L.R_STRUCTURE] = -w_structure * (1.0 if spent else 0.0)
+        terms[i, L.R_SURFACE_LOST] = -w_surface * (1.0 if both else 0.0)
+        rewards[i] = terms[i, L.R_DAMAGE] + terms[i, L.R_FALSE_PASSIVATION] + terms[i, L.R_STRUCTURE] \
+            + terms[i, L.R_SURFACE_LOST]
         terminated[i] = spent or both
         truncated[i] = not terminated[i] and frame[i] >= n_frames[i]
 
@@ -131,15 +123,15 @@ class PlantBatch:
         self.dx = np.zeros((n, L.N_STATE))
         self.aux = np.zeros((n, L.N_AUX))
         self.work = np.zeros((n, 6, L.N_STATE))
-        self.out = np.zeros((n, decision_frames, K.N_SIG))
+        self.out = np.zeros((n, decision_frames, L.N_SIG))
         self.status = np.zeros(n, dtype=np.int64)
         self.cmd = np.zeros((n, decision_frames))
         self.hm = np.zeros((n, decision_frames))
         self.history = np.zeros((n, window_frames, N_FEATURES))
         self.feats = np.zeros((n, decision_frames, N_FEATURES))
-        self.noise = np.zeros((n, N_NOISE))
+        self.noise = np.zeros((n, L.N_NOISE))
         self.seeds = np.zeros(n, dtype=np.uint64)
-        self.terms = np.zeros((n, 4))
+        self.terms = np.zeros((n, L.N_REWARD_TERMS))
         self.d_used = np.zeros(n)
         self.damage_now = np.zeros((n, L.N_FATIGUE))
         self._fat_scratch = np.zeros(self.fat.shape[2])
@@ -165,7 +157,7 @@ class PlantBatch:
         self.damage_prev = np.zeros(n)
         self.passivated_at = np.full((n, 2), -1.0)
         self.detection_time = np.full(n, np.inf)
-        self._info = np.zeros((n, N_INFO))
+        self._info = np.zeros((n, L.N_INFO))
 
     def fork(self) -> "PlantBatch":
         """An independent copy in the current state (every array copied; scenarios shared, they are
@@ -239,8 +231,10 @@ class PlantBatch:
         self.damaging[i] = damaging
         self.diverged_state[i] = -1
         nz = scenario.noise
-        self.noise[i] = (nz.lvdt_noise_in, nz.lvdt_quantum_in, nz.pressure_noise_psi, nz.pressure_quantum_psi,
-                         nz.current_noise_ma)
+        row = self.noise[i]
+        row[L.NZ_LVDT_STD], row[L.NZ_LVDT_QUANTUM] = nz.lvdt_noise_in, nz.lvdt_quantum_in
+        row[L.NZ_PRESSURE_STD], row[L.NZ_PRESSURE_QUANTUM] = nz.pressure_noise_psi, nz.pressure_quantum_psi
+        row[L.NZ_CURRENT_STD] = nz.current_noise_ma
         self.seeds[i] = np.uint64(scenario.seed)
         self.terms[i] = 0.0
         self.d_used[i] = 0.0
@@ -283,7 +277,7 @@ class PlantBatch:
         # a subset or a partial window: the same kernel on copies of those rows
         sl = (idx,)
         x, d, fat = self.x[sl], self.d[sl], self.fat[sl]
-        out = np.zeros((idx.size, frames, K.N_SIG))
+        out = np.zeros((idx.size, frames, L.N_SIG))
         status = np.zeros(idx.size, dtype=np.int64)
         K.advance_batch_serial(x, d, self.lp[sl], self.gp, fat, self.fat_model,
                                np.ascontiguousarray(self.cmd[sl][:, :frames]),
@@ -372,7 +366,7 @@ class PlantBatch:
     def info_arrays(self) -> dict:
         """The info of every plant (INFO_KEYS, module doc), each an (n,) bool, int64 or float64 array
         (the float ones are columns of one fresh table: no copies)."""
-        table = self._info_table(np.empty((self.n, N_INFO)))
+        table = self._info_table(np.empty((self.n, L.N_INFO)))
         out = {k: table[:, j] if t is float else table[:, j].astype(_DTYPES[t])
                for j, (k, t) in enumerate(INFO_KEYS[:-1])}
         out["scenario_seed"] = self.seeds.astype(np.int64)
@@ -386,47 +380,43 @@ class PlantBatch:
 
 
 _DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
-N_INFO = len(INFO_KEYS) - 1  # scenario_seed (an int64, not exact in float64) comes from PlantBatch.seeds
-assert INFO_KEYS[-1][0] == "scenario_seed"
 
 
 @njit(cache=True)
 def _fill_info(frame, frame_s, step_s, budget, damage_now, d_used, terms, passivated_at, detection_time, omf_lane,
                omf_kind, omf_onset_s, omf_frequency_hz, omf_amplitude, damaging, diverged_state, out):
-    """The info values of every plant (INFO_KEYS order, without scenario_seed) into out[i]."""
-    n_points = damage_now.shape[1]
+    """The info values of every plant (the info table's columns, layout.I_*: INFO_KEYS without
+    scenario_seed) into out[i]."""
     for i in range(frame.shape[0]):
         t = frame[i] * frame_s
         worst = damage_now[i, 0]
-        for r in range(1, n_points):
+        for r in range(1, L.N_FATIGUE):
             worst = max(worst, damage_now[i, r])
         p1 = passivated_at[i, 0] >= 0.0
         p2 = passivated_at[i, 1] >= 0.0
         lane = omf_lane[i]
-        out[i, 0] = t
-        out[i, 1] = budget
-        out[i, 2] = worst / budget
-        out[i, 3] = d_used[i] * budget / step_s
-        for r in range(n_points):
-            out[i, 4 + r] = damage_now[i, r]
-        j = 4 + n_points
-        for r in range(terms.shape[1]):
-            out[i, j + r] = terms[i, r]
-        j += terms.shape[1]
-        out[i, j] = p1
-        out[i, j + 1] = p2
-        out[i, j + 2] = detection_time[i]
-        out[i, j + 3] = (lane == 1 and p1 and not p2) or (lane == 2 and p2 and not p1)
-        out[i, j + 4] = lane > 0
-        out[i, j + 5] = t >= omf_onset_s[i]
-        out[i, j + 6] = lane
-        out[i, j + 7] = omf_kind[i]
-        out[i, j + 8] = omf_onset_s[i]
-        out[i, j + 9] = omf_frequency_hz[i]
-        out[i, j + 10] = omf_amplitude[i]
-        out[i, j + 11] = damaging[i]
-        out[i, j + 12] = diverged_state[i] >= 0
-        out[i, j + 13] = diverged_state[i]
+        out[i, L.I_TIME] = t
+        out[i, L.I_BUDGET] = budget
+        out[i, L.I_BUDGET_USED] = worst / budget
+        out[i, L.I_DAMAGE_RATE] = d_used[i] * budget / step_s
+        for r in range(L.N_FATIGUE):
+            out[i, L.I_DAMAGE + r] = damage_now[i, r]
+        for r in range(L.N_REWARD_TERMS):
+            out[i, L.I_REWARD + r] = terms[i, r]
+        out[i, L.I_PASSIVATED] = p1
+        out[i, L.I_PASSIVATED + 1] = p2
+        out[i, L.I_DETECTION_TIME] = detection_time[i]
+        out[i, L.I_CORRECT_ISOLATION] = (lane == 1 and p1 and not p2) or (lane == 2 and p2 and not p1)
+        out[i, L.I_OMF_PRESENT] = lane > 0
+        out[i, L.I_OMF_ACTIVE] = t >= omf_onset_s[i]
+        out[i, L.I_OMF_LANE] = lane
+        out[i, L.I_OMF_KIND] = omf_kind[i]
+        out[i, L.I_OMF_ONSET] = omf_onset_s[i]
+        out[i, L.I_OMF_FREQUENCY] = omf_frequency_hz[i]
+        out[i, L.I_OMF_AMPLITUDE] = omf_amplitude[i]
+        out[i, L.I_DAMAGING] = damaging[i]
+        out[i, L.I_DIVERGED] = diverged_state[i] >= 0
+        out[i, L.I_DIVERGED_STATE] = diverged_state[i]
 
 
 @njit(cache=True)

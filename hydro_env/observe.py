@@ -10,12 +10,11 @@ import math
 import numpy as np
 from numba import njit
 
-from .plant import kernel as K
 from .plant import layout as L
 
-N_FEATURES = 9
-NOISE_LVDT_STD, NOISE_LVDT_Q, NOISE_P_STD, NOISE_P_Q, NOISE_I_STD = range(5)
-N_NOISE = 5
+# the noise channels of standard_normal, per lane (lane 1 at the channel, lane 2 at channel + 1):
+# part of each sensor's noise stream, fixed like the seed (a new number here is new noise)
+CH_LVDT, CH_P1, CH_P2, CH_CURRENT = 0, 2, 4, 6
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -47,20 +46,23 @@ def _sense(value, std, quantum, seed, frame, channel):
 
 @njit(cache=True, error_model="numpy")
 def observe_batch(out, d, noise, seeds, frame0, frames, feats):
-    """feats[i, k] = the 9 features of recorded frame k of plant i (env_core.FEATURES, unscaled):
-    LVDT samples, P1 - P2 (each pressure sensed), commanded currents, surface command, modes."""
+    """feats[i, k] = the features (layout.F_*, unscaled) of recorded frame k of plant i: LVDT
+    samples, P1 - P2 (each pressure sensed), commanded currents, surface command, modes. ``noise``
+    is each plant's sensor noise (layout.NZ_*)."""
     for i in range(out.shape[0]):
         for k in range(frames):
             fr = frame0[i] + k
             row = out[i, k]
             for lane in range(2):
-                feats[i, k, lane] = _sense(row[K.SIG_LVDT + lane], noise[i, NOISE_LVDT_STD], noise[i, NOISE_LVDT_Q],
-                                           seeds[i], fr, lane)
-                p1 = _sense(row[K.SIG_P1 + lane], noise[i, NOISE_P_STD], noise[i, NOISE_P_Q], seeds[i], fr, 2 + lane)
-                p2 = _sense(row[K.SIG_P2 + lane], noise[i, NOISE_P_STD], noise[i, NOISE_P_Q], seeds[i], fr, 4 + lane)
-                feats[i, k, 2 + lane] = p1 - p2
-                feats[i, k, 4 + lane] = _sense(row[K.SIG_DAC + lane], noise[i, NOISE_I_STD], 0.0, seeds[i], fr,
-                                               6 + lane)
-                feats[i, k, 7 + lane] = 1.0 if d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] >= 0.0 \
-                    else 0.0
-            feats[i, k, 6] = row[K.SIG_COMMAND_DEG]
+                feats[i, k, L.F_LVDT + lane] = _sense(row[L.SIG_LVDT + lane], noise[i, L.NZ_LVDT_STD],
+                                                      noise[i, L.NZ_LVDT_QUANTUM], seeds[i], fr, CH_LVDT + lane)
+                p1 = _sense(row[L.SIG_P1 + lane], noise[i, L.NZ_PRESSURE_STD], noise[i, L.NZ_PRESSURE_QUANTUM],
+                            seeds[i], fr, CH_P1 + lane)
+                p2 = _sense(row[L.SIG_P2 + lane], noise[i, L.NZ_PRESSURE_STD], noise[i, L.NZ_PRESSURE_QUANTUM],
+                            seeds[i], fr, CH_P2 + lane)
+                feats[i, k, L.F_DELTA_P + lane] = p1 - p2
+                feats[i, k, L.F_CURRENT_CMD + lane] = _sense(row[L.SIG_DAC + lane], noise[i, L.NZ_CURRENT_STD], 0.0,
+                                                             seeds[i], fr, CH_CURRENT + lane)
+                feats[i, k, L.F_MODE + lane] = 1.0 \
+                    if d[i, L.D_LANE0 + lane * L.N_LANE_DISC + L.DL_PASSIVATED_AT] >= 0.0 else 0.0
+            feats[i, k, L.F_SURFACE_CMD] = row[L.SIG_COMMAND_DEG]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plant import kernel as K
+from .plant import layout as L
 
 
 def render_frame(batch, i: int, info: dict) -> np.ndarray:
@@ -15,17 +15,17 @@ def render_frame(batch, i: int, info: dict) -> np.ndarray:
     row = batch.out[i, -1]
     fig, axes = plt.subplots(1, 3, figsize=(6.4, 2.4), dpi=80)
     ax = axes[0]
-    th = np.radians(row[K.SIG_SURFACE_DEG]) * 10.0  # x10 for visibility
+    th = np.radians(row[L.SIG_SURFACE_DEG]) * 10.0  # x10 for visibility
     ax.plot([0, np.cos(th)], [0, -np.sin(th)], lw=4, color="C0")
     for lane, y in ((0, 0.25), (1, -0.25)):
-        xp = row[K.SIG_RAM + lane]
+        xp = row[L.SIG_RAM + lane]
         ax.barh(y - 0.6, xp, height=0.15, color="C1" if info.get(f"passivated_{lane + 1}", False) else "C2")
     ax.set_xlim(-1.2, 1.2)
     ax.set_ylim(-1.2, 1.0)
-    ax.set_title(f"surface {row[K.SIG_SURFACE_DEG]:+.2f} deg (x10)", fontsize=8)
+    ax.set_title(f"surface {row[L.SIG_SURFACE_DEG]:+.2f} deg (x10)", fontsize=8)
     ax.axis("off")
     ax = axes[1]
-    loads = [row[K.SIG_LOAD], row[K.SIG_LOAD + 1]]
+    loads = [row[L.SIG_LOAD], row[L.SIG_LOAD + 1]]
     ax.bar([1, 2], loads, color=["C3", "C4"])
     ax.set_ylim(-6000, 6000)
     ax.set_xticks([1, 2], ["Fr1", "Fr2"])

@@ -21,29 +21,29 @@ from .plant import layout as L
 
 MAX_RECORDED_VALUES = 250_000_000  # samples x signals a simulate() call may record (2 GB of float64)
 SIGNALS = {
-    "time_s": K.SIG_TIME,
-    "surface_deg": K.SIG_SURFACE_DEG,
-    "command_deg": K.SIG_COMMAND_DEG,
-    "ram_position_in_1": K.SIG_RAM, "ram_position_in_2": K.SIG_RAM + 1,
-    "ram_command_in_1": K.SIG_RAM_CMD, "ram_command_in_2": K.SIG_RAM_CMD + 1,
-    "lvdt_in_1": K.SIG_LVDT, "lvdt_in_2": K.SIG_LVDT + 1,
-    "chamber1_pressure_psi_1": K.SIG_P1, "chamber1_pressure_psi_2": K.SIG_P1 + 1,
-    "chamber2_pressure_psi_1": K.SIG_P2, "chamber2_pressure_psi_2": K.SIG_P2 + 1,
-    "spool_position_in_1": K.SIG_SPOOL, "spool_position_in_2": K.SIG_SPOOL + 1,
-    "servo_current_ma_1": K.SIG_CURRENT, "servo_current_ma_2": K.SIG_CURRENT + 1,
-    "commanded_current_ma_1": K.SIG_DAC, "commanded_current_ma_2": K.SIG_DAC + 1,
-    "load_lbf_1": K.SIG_LOAD, "load_lbf_2": K.SIG_LOAD + 1,
-    "force_fight_lbf": K.SIG_FORCE_FIGHT,
-    "supply_flow_in3_s_1": K.SIG_SUPPLY_FLOW, "supply_flow_in3_s_2": K.SIG_SUPPLY_FLOW + 1,
-    "inlet_line_pressure_psi_1": K.SIG_INLET_P, "inlet_line_pressure_psi_2": K.SIG_INLET_P + 1,
-    "return_line_pressure_psi_1": K.SIG_RETURN_P, "return_line_pressure_psi_2": K.SIG_RETURN_P + 1,
-    "supply_pressure_psi_1": K.SIG_SUPPLY_P, "supply_pressure_psi_2": K.SIG_SUPPLY_P + 1,
-    "spar_deg": K.SIG_SPAR_DEG,
-    "coil_current_ma_1": K.SIG_COIL_CURRENT, "coil_current_ma_2": K.SIG_COIL_CURRENT + 1,
-    "mode_select_1": K.SIG_MODE, "mode_select_2": K.SIG_MODE + 1,
-    "lvdt_sensor_in_1": K.SIG_LVDT_SENSOR, "lvdt_sensor_in_2": K.SIG_LVDT_SENSOR + 1,
+    "time_s": L.SIG_TIME,
+    "surface_deg": L.SIG_SURFACE_DEG,
+    "command_deg": L.SIG_COMMAND_DEG,
+    "ram_position_in_1": L.SIG_RAM, "ram_position_in_2": L.SIG_RAM + 1,
+    "ram_command_in_1": L.SIG_RAM_CMD, "ram_command_in_2": L.SIG_RAM_CMD + 1,
+    "lvdt_in_1": L.SIG_LVDT, "lvdt_in_2": L.SIG_LVDT + 1,
+    "chamber1_pressure_psi_1": L.SIG_P1, "chamber1_pressure_psi_2": L.SIG_P1 + 1,
+    "chamber2_pressure_psi_1": L.SIG_P2, "chamber2_pressure_psi_2": L.SIG_P2 + 1,
+    "spool_position_in_1": L.SIG_SPOOL, "spool_position_in_2": L.SIG_SPOOL + 1,
+    "servo_current_ma_1": L.SIG_CURRENT, "servo_current_ma_2": L.SIG_CURRENT + 1,
+    "commanded_current_ma_1": L.SIG_DAC, "commanded_current_ma_2": L.SIG_DAC + 1,
+    "load_lbf_1": L.SIG_LOAD, "load_lbf_2": L.SIG_LOAD + 1,
+    "force_fight_lbf": L.SIG_FORCE_FIGHT,
+    "supply_flow_in3_s_1": L.SIG_SUPPLY_FLOW, "supply_flow_in3_s_2": L.SIG_SUPPLY_FLOW + 1,
+    "inlet_line_pressure_psi_1": L.SIG_INLET_P, "inlet_line_pressure_psi_2": L.SIG_INLET_P + 1,
+    "return_line_pressure_psi_1": L.SIG_RETURN_P, "return_line_pressure_psi_2": L.SIG_RETURN_P + 1,
+    "supply_pressure_psi_1": L.SIG_SUPPLY_P, "supply_pressure_psi_2": L.SIG_SUPPLY_P + 1,
+    "spar_deg": L.SIG_SPAR_DEG,
+    "coil_current_ma_1": L.SIG_COIL_CURRENT, "coil_current_ma_2": L.SIG_COIL_CURRENT + 1,
+    "mode_select_1": L.SIG_MODE, "mode_select_2": L.SIG_MODE + 1,
+    "lvdt_sensor_in_1": L.SIG_LVDT_SENSOR, "lvdt_sensor_in_2": L.SIG_LVDT_SENSOR + 1,
 }
-assert len(SIGNALS) == K.N_SIG
+assert len(SIGNALS) == L.N_SIG
 
 
 class PlantDivergedError(FloatingPointError):
@@ -114,7 +114,7 @@ class SimulationResult(Mapping):
         fraction of the flight's budget used so far, and the fraction a whole flight at that rate
         would use (thesis 4.3.1: 10 % of life per 1-hour flight, scatter factor 4 in the damage)."""
         dmg = self.damage(close_residue=True)
-        duration = float(self.table[-1, K.SIG_TIME] - self.table[0, K.SIG_TIME]) if len(self.table) > 1 else 0.0
+        duration = float(self.table[-1, L.SIG_TIME] - self.table[0, L.SIG_TIME]) if len(self.table) > 1 else 0.0
         out = {}
         for name, d in dmg.items():
             rate = d / duration if duration > 0 else 0.0
@@ -177,9 +177,9 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
     ts = p.glob[L.GP_FRAME_PERIOD]
     n_frames = int(round(duration_s / ts))
     n_rows = (n_frames * int(p.glob[L.GP_SUBSTEPS]) + decimation - 1) // decimation
-    if n_rows * K.N_SIG > MAX_RECORDED_VALUES:
+    if n_rows * L.N_SIG > MAX_RECORDED_VALUES:
         raise ValueError(f"simulate(duration_s={duration_s}, decimation={decimation}) would record {n_rows:,} samples "
-                         f"x {K.N_SIG} signals ({n_rows * K.N_SIG * 8 / 1e9:.1f} GB); at most {MAX_RECORDED_VALUES:,} "
+                         f"x {L.N_SIG} signals ({n_rows * L.N_SIG * 8 / 1e9:.1f} GB); at most {MAX_RECORDED_VALUES:,} "
                          f"values: raise decimation (one sample every decimation sub-steps) or shorten duration_s")
     cmd = _per_frame(command_deg, n_frames, ts, "command_deg")
     hm = _per_frame(hinge_moment_inlbf, n_frames, ts, "hinge_moment_inlbf")
@@ -208,7 +208,7 @@ def simulate(params: PlantParameters | None = None, command_deg: float | np.ndar
         j = L.D_LANE0 + (lane - 1) * L.N_LANE_DISC + L.DL_PASSIVATED_AT
         if d[j] < 0:  # latched: an earlier passivation stands
             d[j] = float(t_pass)
-    out = np.zeros((n_rows, K.N_SIG))
+    out = np.zeros((n_rows, L.N_SIG))
     dx, aux, work = K.new_work()
     if fatigue:
         fat, fat_model = F.kernel_rainflow_states(), F.kernel_damage_models()

@@ -122,7 +122,7 @@ def test_block_kernel_reproduces_each_plant_alone(n):
     runs = {}
     for name, fn in (("parallel", K.advance_batch), ("serial", K.advance_batch_serial), ("alone", None)):
         x, d, fat = x0.copy(), d0.copy(), b.fat.copy()
-        out = np.zeros((n, nf, K.N_SIG))
+        out = np.zeros((n, nf, L.N_SIG))
         status = np.full(n, -7, dtype=np.int64)
         dx, aux, work = np.zeros((n, L.N_STATE)), np.zeros((n, L.N_AUX)), np.zeros((n, 6, L.N_STATE))
         if fn is None:
@@ -159,7 +159,7 @@ def test_block_kernel_runs_non_default_integrators_plant_by_plant():
     outs = []
     for fn in (K.advance_batch, None):
         x, d = x0.copy(), d0.copy()
-        out = np.zeros((n, nf, K.N_SIG))
+        out = np.zeros((n, nf, L.N_SIG))
         status = np.zeros(n, dtype=np.int64)
         dx, aux, work = np.zeros((n, L.N_STATE)), np.zeros((n, L.N_AUX)), np.zeros((n, 6, L.N_STATE))
         if fn is None:

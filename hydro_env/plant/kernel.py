@@ -286,57 +286,33 @@ def _start_frame(x, d, lp, gp, theta_cmd_deg):
 
 
 # ---------------------------------------------------------------- recorded signals
-SIG_TIME = 0
-SIG_SURFACE_DEG = 1  # aircraft convention (+ = trailing edge down), deg
-SIG_COMMAND_DEG = 2  # rate-limited, clamped command, deg
-SIG_RAM = 3  # per lane
-SIG_RAM_CMD = 5  # per lane (same for both lanes in the healthy computer)
-SIG_LVDT = 7  # per lane, ADC sample
-SIG_P1 = 9
-SIG_P2 = 11
-SIG_SPOOL = 13
-SIG_CURRENT = 15  # servo current into the EHSV, mA
-SIG_DAC = 17  # PID current command held by the DAC, mA
-SIG_LOAD = 19  # reaction load Fr, lbf
-SIG_FORCE_FIGHT = 21
-SIG_SUPPLY_FLOW = 22
-SIG_INLET_P = 24
-SIG_RETURN_P = 26
-SIG_SUPPLY_P = 28
-SIG_SPAR_DEG = 30
-SIG_COIL_CURRENT = 31  # per lane: current in the EHSV coil after failures / passivation, mA
-SIG_MODE = 33  # per lane: mode-select valve position, 0 active .. 1 damped
-SIG_LVDT_SENSOR = 35  # per lane: what a healthy LVDT reads now (Tol * filtered position + bias), in
-N_SIG = 37
-
-
 @njit(cache=True, error_model="numpy")
 def record(x, d, lp, aux, t, row, switch_time_s):
-    """One row of signals (SIG_*) of one plant (plant or column views, simd.py) into the array row."""
-    row[SIG_TIME] = t
-    row[SIG_SURFACE_DEG] = -ld(x, L.S_THETA) * 180.0 / math.pi
-    row[SIG_COMMAND_DEG] = ld(d, L.D_RATE_LIMITED_CMD)
+    """One row of signals (layout.SIG_*) of one plant (plant or column views, simd.py) into the array row."""
+    row[L.SIG_TIME] = t
+    row[L.SIG_SURFACE_DEG] = -ld(x, L.S_THETA) * 180.0 / math.pi
+    row[L.SIG_COMMAND_DEG] = ld(d, L.D_RATE_LIMITED_CMD)
     for lane in range(2):
         o = lane * L.N_LANE_STATE
         j = L.D_LANE0 + lane * L.N_LANE_DISC
-        row[SIG_RAM + lane] = ld(x, o + L.S_XP)
-        row[SIG_RAM_CMD + lane] = ld(d, j + L.DL_XP_CMD)
-        row[SIG_LVDT + lane] = ld(d, j + L.DL_LVDT_SAMPLE)
-        row[SIG_P1 + lane] = ld(x, o + L.S_P1)
-        row[SIG_P2 + lane] = ld(x, o + L.S_P2)
-        row[SIG_SPOOL + lane] = ld(x, o + L.S_SPOOL_X)
-        row[SIG_CURRENT + lane] = ld(x, o + L.S_CURRENT)
-        row[SIG_DAC + lane] = ld(d, j + L.DL_DAC_CURRENT)
-        row[SIG_LOAD + lane] = ld(aux, L.A_LOAD + lane)
-        row[SIG_SUPPLY_FLOW + lane] = ld(aux, L.A_SUPPLY_FLOW + lane)
-        row[SIG_INLET_P + lane] = ld(x, o + L.S_INLET_P)
-        row[SIG_RETURN_P + lane] = ld(x, o + L.S_RETURN_P)
-        row[SIG_SUPPLY_P + lane] = ld(x, o + L.S_SUPPLY_P)
-        row[SIG_COIL_CURRENT + lane] = ld(aux, L.A_COIL_CURRENT + lane)
-        row[SIG_LVDT_SENSOR + lane] = ld2(lp, lane, L.LP_LVDT_GAIN) * ld(x, o + L.S_LVDT) + ld2(lp, lane, L.LP_LVDT_BIAS)
-        row[SIG_MODE + lane] = mode_select_position(t, ld(d, j + L.DL_PASSIVATED_AT), switch_time_s)
-    row[SIG_FORCE_FIGHT] = ld(aux, L.A_LOAD) - ld(aux, L.A_LOAD + 1)
-    row[SIG_SPAR_DEG] = -ld(aux, L.A_SPAR_ANGLE) * 180.0 / math.pi
+        row[L.SIG_RAM + lane] = ld(x, o + L.S_XP)
+        row[L.SIG_RAM_CMD + lane] = ld(d, j + L.DL_XP_CMD)
+        row[L.SIG_LVDT + lane] = ld(d, j + L.DL_LVDT_SAMPLE)
+        row[L.SIG_P1 + lane] = ld(x, o + L.S_P1)
+        row[L.SIG_P2 + lane] = ld(x, o + L.S_P2)
+        row[L.SIG_SPOOL + lane] = ld(x, o + L.S_SPOOL_X)
+        row[L.SIG_CURRENT + lane] = ld(x, o + L.S_CURRENT)
+        row[L.SIG_DAC + lane] = ld(d, j + L.DL_DAC_CURRENT)
+        row[L.SIG_LOAD + lane] = ld(aux, L.A_LOAD + lane)
+        row[L.SIG_SUPPLY_FLOW + lane] = ld(aux, L.A_SUPPLY_FLOW + lane)
+        row[L.SIG_INLET_P + lane] = ld(x, o + L.S_INLET_P)
+        row[L.SIG_RETURN_P + lane] = ld(x, o + L.S_RETURN_P)
+        row[L.SIG_SUPPLY_P + lane] = ld(x, o + L.S_SUPPLY_P)
+        row[L.SIG_COIL_CURRENT + lane] = ld(aux, L.A_COIL_CURRENT + lane)
+        row[L.SIG_LVDT_SENSOR + lane] = ld2(lp, lane, L.LP_LVDT_GAIN) * ld(x, o + L.S_LVDT) + ld2(lp, lane, L.LP_LVDT_BIAS)
+        row[L.SIG_MODE + lane] = mode_select_position(t, ld(d, j + L.DL_PASSIVATED_AT), switch_time_s)
+    row[L.SIG_FORCE_FIGHT] = ld(aux, L.A_LOAD) - ld(aux, L.A_LOAD + 1)
+    row[L.SIG_SPAR_DEG] = -ld(aux, L.A_SPAR_ANGLE) * 180.0 / math.pi
 
 
 @njit(cache=True, error_model="numpy")
@@ -370,7 +346,7 @@ def advance_frames(x, d, lp, gp, fat, fat_model, theta_cmd_deg, hinge_moment_inl
     of the four rupture points (fatigue.py; rows FAT_ROD/FAT_LUG per lane, layout.py): the reaction
     loads are fed to them every gp[GP_FATIGUE_DECIMATION] sub-steps; pass (0, k) arrays to skip.
     Records one row of signals every ``decimation`` sub-steps into ``out`` from row ``out_start``
-    (pass an empty (0, N_SIG) array to record nothing). Returns (status, rows_written): status is -1
+    (pass an empty (0, layout.N_SIG) array to record nothing). Returns (status, rows_written): status is -1
     when all went well, else the index of the first invalid state (first_invalid; the frame is in
     d[D_FRAME]).
     """

@@ -1,4 +1,4 @@
-"""Array layout of the plant: the one place that knows positions in the state and parameter arrays.
+"""Array layout of the plant and the env: the one place that knows positions in their arrays.
 
 The kernel works on four flat float64 arrays (Brax/gymnax style, no Python objects in the hot loop):
 
@@ -7,6 +7,12 @@ The kernel works on four flat float64 arrays (Brax/gymnax style, no Python objec
 * ``d``  discrete (sampled / hysteresis) memory, ``N_DISC`` entries.
 * ``lp`` lane parameters, shape ``(2, N_LANE_PARAM)``.
 * ``gp`` global parameters, ``N_GLOBAL_PARAM`` entries.
+
+and records what it did into rows of ``N_SIG`` signals (``SIG_*``). Around it the env
+(hydro_env.env_core) keeps, per plant, the sensor noise (``NZ_*``), the observed features of each
+computer frame (``F_*``, named by ``FEATURES``, scaled by ``FEATURE_SCALE``), the reward terms
+(``R_*``) and the info table (``I_*``, the columns of ``INFO_KEYS``). A "per lane" entry holds lane 1
+at the index and lane 2 at the index + 1.
 
 numba treats these module-level integers as compile-time constants.
 """
@@ -201,3 +207,108 @@ N_AUX = 15
 FAT_ROD = 0
 FAT_LUG = 1
 N_FATIGUE = 4
+
+# ---------------------------------------------------------------- recorded signals (kernel.record)
+# one row of the (frames, N_SIG) table every kernel entry point records: one row per computer frame
+SIG_TIME = 0
+SIG_SURFACE_DEG = 1  # aircraft convention (+ = trailing edge down), deg
+SIG_COMMAND_DEG = 2  # rate-limited, clamped command, deg
+SIG_RAM = 3  # per lane
+SIG_RAM_CMD = 5  # per lane (same for both lanes in the healthy computer)
+SIG_LVDT = 7  # per lane, ADC sample
+SIG_P1 = 9
+SIG_P2 = 11
+SIG_SPOOL = 13
+SIG_CURRENT = 15  # servo current into the EHSV, mA
+SIG_DAC = 17  # PID current command held by the DAC, mA
+SIG_LOAD = 19  # reaction load Fr, lbf
+SIG_FORCE_FIGHT = 21
+SIG_SUPPLY_FLOW = 22
+SIG_INLET_P = 24
+SIG_RETURN_P = 26
+SIG_SUPPLY_P = 28
+SIG_SPAR_DEG = 30
+SIG_COIL_CURRENT = 31  # per lane: current in the EHSV coil after failures / passivation, mA
+SIG_MODE = 33  # per lane: mode-select valve position, 0 active .. 1 damped
+SIG_LVDT_SENSOR = 35  # per lane: what a healthy LVDT reads now (Tol * filtered position + bias), in
+N_SIG = 37
+
+# ---------------------------------------------------------------- sensor noise of one plant (observe.py)
+# the scenario's SensorNoise as one row of the batch's (n, N_NOISE) array
+NZ_LVDT_STD = 0  # in
+NZ_LVDT_QUANTUM = 1  # in
+NZ_PRESSURE_STD = 2  # psi
+NZ_PRESSURE_QUANTUM = 3  # psi
+NZ_CURRENT_STD = 4  # mA
+N_NOISE = 5
+
+# ---------------------------------------------------------------- observation features (observe.py)
+# columns of one observed computer frame; an observation is window_frames of these rows, oldest
+# first, each feature divided by its fixed physical range FEATURE_SCALE (to ~[-1, 1])
+F_LVDT = 0  # per lane: LVDT ram position as the ADC samples it, in
+F_DELTA_P = 2  # per lane: chamber pressure difference P1 - P2 (each sensed), psi
+F_CURRENT_CMD = 4  # per lane: servo current the computer commands, mA
+F_SURFACE_CMD = 6  # surface command after the rate limiter, deg
+F_MODE = 7  # per lane: 1 once passivated
+N_FEATURES = 9
+FEATURES = ("lvdt_in_1", "lvdt_in_2", "delta_p_psi_1", "delta_p_psi_2", "current_cmd_ma_1", "current_cmd_ma_2",
+            "surface_cmd_deg", "mode_1", "mode_2")
+FEATURE_SCALE = (2.0, 2.0, 3000.0, 3000.0, 8.0, 8.0, 25.0, 1.0, 1.0)  # in, in, psi, psi, mA, mA, deg, -, -
+assert len(FEATURES) == len(FEATURE_SCALE) == N_FEATURES
+assert [FEATURES.index(f"{n}_{lane + 1}") for lane in range(2) for n in ("lvdt_in", "delta_p_psi", "current_cmd_ma",
+                                                                         "mode")] \
+    == [c + lane for lane in range(2) for c in (F_LVDT, F_DELTA_P, F_CURRENT_CMD, F_MODE)]
+assert FEATURES[F_SURFACE_CMD] == "surface_cmd_deg"
+
+# ---------------------------------------------------------------- one env step: reward terms, info table (env_core.py)
+# columns of the batch's (n, N_REWARD_TERMS) reward terms, in units of the exposure budget
+R_DAMAGE = 0  # fatigue damage spent in the step
+R_FALSE_PASSIVATION = 1  # a healthy lane passivated
+R_STRUCTURE = 2  # the budget spent
+R_SURFACE_LOST = 3  # both lanes passivated
+N_REWARD_TERMS = 4
+REWARD_TERMS = ("damage", "false_passivation", "structure", "surface_lost")
+# the four rupture points, in fatigue-counter order: row 2 * lane + FAT_ROD / FAT_LUG of the counters
+DAMAGE_POINTS = ("rod_1", "lug_1", "rod_2", "lug_2")
+assert len(REWARD_TERMS) == N_REWARD_TERMS and len(DAMAGE_POINTS) == N_FATIGUE
+assert [DAMAGE_POINTS.index(f"{p}_{lane + 1}") for lane in range(2) for p in ("rod", "lug")] \
+    == [2 * lane + r for lane in range(2) for r in (FAT_ROD, FAT_LUG)]
+
+# columns of the info table (env_core._fill_info, one row per plant): INFO_KEYS in order; the seed,
+# an int64 not exact in float64, is the last key and not in the table (N_INFO columns)
+I_TIME = 0  # s
+I_BUDGET = 1
+I_BUDGET_USED = 2
+I_DAMAGE_RATE = 3  # 1/s
+I_DAMAGE = 4  # per rupture point, DAMAGE_POINTS order
+I_REWARD = I_DAMAGE + N_FATIGUE  # per reward term, REWARD_TERMS order
+I_PASSIVATED = I_REWARD + N_REWARD_TERMS  # per lane
+I_DETECTION_TIME = I_PASSIVATED + 2
+I_CORRECT_ISOLATION = I_DETECTION_TIME + 1
+I_OMF_PRESENT = I_CORRECT_ISOLATION + 1
+I_OMF_ACTIVE = I_OMF_PRESENT + 1
+I_OMF_LANE = I_OMF_ACTIVE + 1
+I_OMF_KIND = I_OMF_LANE + 1
+I_OMF_ONSET = I_OMF_KIND + 1
+I_OMF_FREQUENCY = I_OMF_ONSET + 1
+I_OMF_AMPLITUDE = I_OMF_FREQUENCY + 1
+I_DAMAGING = I_OMF_AMPLITUDE + 1
+I_DIVERGED = I_DAMAGING + 1
+I_DIVERGED_STATE = I_DIVERGED + 1
+N_INFO = I_DIVERGED_STATE + 1
+# (key, Python type) of the info of every step, the table's columns then the seed (env.py's "Info" table)
+INFO_KEYS = (("time_s", float), ("budget", float), ("budget_used", float), ("damage_rate_per_s", float)) \
+    + tuple((f"damage_{p}", float) for p in DAMAGE_POINTS) \
+    + tuple((f"reward_{t}", float) for t in REWARD_TERMS) \
+    + (("passivated_1", bool), ("passivated_2", bool), ("detection_time_s", float), ("correct_isolation", bool),
+       ("omf_present", bool), ("omf_active", bool), ("omf_lane", int), ("omf_kind", int), ("omf_onset_s", float),
+       ("omf_frequency_hz", float), ("omf_amplitude", float), ("damaging", int), ("diverged", bool),
+       ("diverged_state", int), ("scenario_seed", int))
+assert len(INFO_KEYS) == N_INFO + 1 and INFO_KEYS[-1][0] == "scenario_seed"
+assert [INFO_KEYS[j][0] for j in (I_TIME, I_BUDGET, I_BUDGET_USED, I_DAMAGE_RATE, I_DAMAGE, I_REWARD, I_PASSIVATED,
+                                  I_DETECTION_TIME, I_CORRECT_ISOLATION, I_OMF_PRESENT, I_OMF_ACTIVE, I_OMF_LANE,
+                                  I_OMF_KIND, I_OMF_ONSET, I_OMF_FREQUENCY, I_OMF_AMPLITUDE, I_DAMAGING, I_DIVERGED,
+                                  I_DIVERGED_STATE)] \
+    == ["time_s", "budget", "budget_used", "damage_rate_per_s", "damage_rod_1", "reward_damage", "passivated_1",
+        "detection_time_s", "correct_isolation", "omf_present", "omf_active", "omf_lane", "omf_kind", "omf_onset_s",
+        "omf_frequency_hz", "omf_amplitude", "damaging", "diverged", "diverged_state"]
