@@ -9,12 +9,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .env_core import FEATURES, N_FEATURES, PlantBatch, RewardConfig
-from .params import parameter_set
-from .scenarios import FRAME_PERIOD_S, Scenario, ScenarioGenerator, as_scenario
+from .config import EnvConfig, env_config
+from .env_core import FEATURES, N_FEATURES, PlantBatch
+from .scenarios import FRAME_PERIOD_S, Scenario, as_scenario
 
 OBS_LIMIT = 10.0
 RESET_OPTIONS = ("scenario", "damaging")
+RENDER_MODES = (None, "rgb_array")
 
 
 def flight_steps(duration_s: float, decision_frames: int = 10, frame_period_s: float = FRAME_PERIOD_S) -> int:
@@ -25,9 +26,17 @@ def flight_steps(duration_s: float, decision_frames: int = 10, frame_period_s: f
     return max(1, math.ceil((n_frames - 1) / decision_frames))
 
 
-def _check_int(name, value, lo, hi):
-    if not (isinstance(value, (int, np.integer)) and lo <= value <= hi):
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+def env_spaces(config: EnvConfig) -> tuple[spaces.Box, spaces.Discrete]:
+    """One env's observation and action spaces under ``config``: the single env's, and the native
+    batch's ``single_observation_space`` / ``single_action_space``."""
+    return (spaces.Box(-OBS_LIMIT, OBS_LIMIT, (config.window_frames * N_FEATURES,), np.float32),
+            spaces.Discrete(3))
+
+
+def check_render_mode(render_mode):
+    if render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be one of {list(RENDER_MODES)}, got {render_mode!r}")
+    return render_mode
 
 
 class ElevatorOMFEnv(gym.Env):
@@ -132,16 +141,24 @@ class ElevatorOMFEnv(gym.Env):
 
     ## Arguments
 
-    | argument | default | meaning |
-    |---|---|---|
-    | ``decision_frames`` | 10 | computer frames (2 ms) per step |
-    | ``window_frames`` | 10 | frames in the observation |
-    | ``exposure_s`` | 10.0 | exposure window the flight budget is pro-rated to |
-    | ``parameter_set_name`` | ``"calibrated_nominal"`` | base plant parameters (hydro_env.params.parameter_set) |
-    | ``scenario_generator`` | ``ScenarioGenerator()`` | the scenario distribution (or a mapping of its fields) |
-    | ``reward`` | ``RewardConfig()`` | reward weights (or a mapping of them) |
-    | ``render_mode`` | None | ``"rgb_array"`` |
+    ``ElevatorOMFEnv(config=None, render_mode=None, **settings)``: ``config`` is a
+    ``hydro_env.config.EnvConfig`` (frozen, checked when built; or a mapping of its settings; None =
+    the defaults) and ``settings``, the same names as keyword arguments, replace its own:
+    ``ElevatorOMFEnv(decision_frames=5, reward={"damage_weight": 2.0})`` is
+    ``ElevatorOMFEnv(config=EnvConfig(decision_frames=5, reward=RewardConfig(damage_weight=2.0)))``.
+    The env keeps it as ``env.config``; the native batch and the SB3 adapter take the same.
 
+    | setting | default | allowed | meaning |
+    |---|---|---|---|
+    | ``decision_frames`` | 10 | 1 .. 5000 | computer frames (2 ms) per step |
+    | ``window_frames`` | 10 | 1 .. 5000 | frames in the observation |
+    | ``exposure_s`` | 10.0 | (0, 3600] | exposure window (s) the flight budget is pro-rated to |
+    | ``parameter_set_name`` | ``"calibrated_nominal"`` | ``hydro_env.params.PARAMETER_SETS`` | base plant parameters |
+    | ``scenario_generator`` | ``ScenarioGenerator()`` | its fields | the scenario distribution (or a mapping of its fields) |
+    | ``reward`` | ``RewardConfig()`` | its fields, each >= 0 | reward weights (or a mapping of them) |
+
+    A bad value raises a ValueError naming the setting and its allowed range before anything is
+    built. ``render_mode`` (None or ``"rgb_array"``) is not a setting: it changes no number.
     The mappings make ``env.spec`` -> ``to_json()`` -> ``gym.make`` give the same env.
 
     ## Version History
@@ -150,38 +167,22 @@ class ElevatorOMFEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    feature_names = FEATURES
 
-    def __init__(self, decision_frames: int = 10, window_frames: int = 10, exposure_s: float = 10.0,
-                 parameter_set_name: str = "calibrated_nominal", scenario_generator: ScenarioGenerator | None = None,
-                 reward: RewardConfig | dict | None = None, render_mode: str | None = None, _n: int = 1,
-                 _parallel: bool = False):
-        _check_int("decision_frames", decision_frames, 1, 5000)
-        _check_int("window_frames", window_frames, 1, 5000)
-        if not (isinstance(exposure_s, (int, float)) and math.isfinite(exposure_s) and exposure_s > 0):
-            raise ValueError(f"exposure_s must be a finite number > 0, got {exposure_s!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if isinstance(reward, Mapping):
-            reward = _from_mapping(RewardConfig, "reward", reward)
-        if not isinstance(reward, (RewardConfig, type(None))):
-            raise ValueError(f"reward must be a RewardConfig or a mapping of its fields, got {type(reward).__name__}")
-        self.reward_config = reward or RewardConfig()
-        if isinstance(scenario_generator, Mapping):  # e.g. from a JSON spec (dataclasses.asdict of the generator)
-            scenario_generator = _from_mapping(ScenarioGenerator, "scenario_generator", scenario_generator)
-        self.generator = scenario_generator or ScenarioGenerator()
-        if not isinstance(self.generator, ScenarioGenerator):
-            raise ValueError("scenario_generator must be a hydro_env.scenarios.ScenarioGenerator or a mapping of "
-                             f"its fields, got {type(self.generator).__name__}")
-        self.render_mode = render_mode
-        self.decision_frames = decision_frames
-        self.window_frames = window_frames
-        self.batch = PlantBatch(_n, parameter_set(parameter_set_name), decision_frames, window_frames, exposure_s,
-                                self.reward_config, _parallel)
-        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (window_frames * N_FEATURES,), np.float32)
-        self.action_space = spaces.Discrete(3)
-        self.feature_names = FEATURES
+    def __init__(self, config: EnvConfig | Mapping[str, Any] | None = None, render_mode: str | None = None,
+                 **settings):
+        self.render_mode = check_render_mode(render_mode)
+        self.config = env_config(config, **settings)
+        self.batch = PlantBatch(self.config)
+        self.observation_space, self.action_space = env_spaces(self.config)
         self._last_info: dict[str, Any] = {}
         self._warned_options: set = set()
+
+    # the settings most used, read from the config
+    decision_frames = property(lambda self: self.config.decision_frames)
+    window_frames = property(lambda self: self.config.window_frames)
+    generator = property(lambda self: self.config.scenario_generator)
+    reward_config = property(lambda self: self.config.reward)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -251,16 +252,6 @@ class ElevatorOMFEnv(gym.Env):
 
     def _obs(self, i: int) -> np.ndarray:
         return np.clip(self.batch.observation(i), -OBS_LIMIT, OBS_LIMIT)
-
-
-def _from_mapping(cls, name: str, fields: Mapping):
-    """``cls(**fields)``; unknown field names give a ValueError naming them and the allowed ones."""
-    import dataclasses
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(str(k) for k in fields if k not in allowed)
-    if unknown:
-        raise ValueError(f"{name}: unknown field(s) {unknown}; allowed: {allowed}")
-    return cls(**fields)
 
 
 def _check_action(action) -> int:

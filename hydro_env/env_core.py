@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from . import fatigue as F
+from .checks import integer
+from .config import EnvConfig
 from .observe import observe_batch
-from .params import PlantParameters
+from .params import PlantParameters, parameter_set
 from .plant import kernel as K
 from .plant import failures as FL
 from .plant import layout as L
@@ -35,26 +36,12 @@ assert OMF_KIND_NAMES[0] == "none" and [FL.FAILURE_TYPES[k] for k in OMF_KIND_NA
 # info["diverged_state"] indexes this table (-1: not diverged)
 STATE_NAMES = L.STATE_NAMES
 DAMAGING_UNKNOWN = -1
+MAX_PLANTS = 1_000_000  # in one PlantBatch
 
 # The info of every step (single env, native batch, Gymnasium's sync/async vectors): the same keys at
 # every step of every flight, each a Python bool, int or float (a bool / int64 / float64 array in a
 # batch), in the info table's column order (layout.I_*). The env docstring's "Info" table describes them.
 INFO_KEYS = L.INFO_KEYS
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """Weights of the reward terms (all in units of the exposure budget)."""
-
-    damage_weight: float = 1.0  # per unit of budget spent
-    false_passivation_penalty: float = 1.0  # passivating a healthy lane
-    structure_penalty: float = 1.0  # budget spent: the structure's fatigue allowance is gone
-    surface_lost_penalty: float = 1.0  # both lanes passivated
-
-    def __post_init__(self):
-        for k, v in self.__dict__.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward {k} must be a finite number >= 0, got {v!r}")
 
 
 def exposure_budget(exposure_s: float, flight_budget: float = F.BUDGET_PER_FLIGHT,
@@ -100,20 +87,31 @@ def _score(damage_now, damage_prev, budget, passivated_at, false_pass, frame, n_
 
 
 class PlantBatch:
-    """N plants stepped together; plant i is reset with its own scenario."""
+    """N plants stepped together; plant i is reset with its own scenario.
 
-    def __init__(self, n: int, base_params: dict, decision_frames: int, window_frames: int, exposure_s: float,
-                 reward: RewardConfig, parallel: bool):
-        self.n = n
-        self.base_params = dict(base_params)
+    ``config`` (hydro_env.config.EnvConfig) sets the plant parameters, the decision period, the
+    observation window, the budget and the reward weights; ``n`` is the number of plants (>= 1);
+    ``parallel`` steps them with ``advance_batch`` (numba threads over plants) instead of
+    ``advance_batch_serial`` (the same numbers: tests/test_simd.py). The single env is a batch of
+    one, serial; the native batch of ``num_envs``, parallel when more than one."""
+
+    def __init__(self, config: EnvConfig, n: int = 1, parallel: bool = False):
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"config must be a hydro_env.config.EnvConfig, got {type(config).__name__}")
+        if not isinstance(parallel, (bool, np.bool_)):
+            raise ValueError(f"parallel must be a bool, got {parallel!r}")
+        self.config = config
+        self.n = n = integer("n", n, 1, MAX_PLANTS)
+        decision_frames, window_frames = config.decision_frames, config.window_frames
+        self.base_params = parameter_set(config.parameter_set_name)
         p0 = PlantParameters(self.base_params)
         self.gp = p0.glob.copy()
         self.nsub = int(self.gp[L.GP_SUBSTEPS])
         self.frame_s = float(self.gp[L.GP_FRAME_PERIOD])
         self.decision_frames = decision_frames
         self.window_frames = window_frames
-        self.budget = exposure_budget(exposure_s)
-        self.reward_cfg = reward
+        self.budget = exposure_budget(config.exposure_s)
+        self.reward_cfg = config.reward
         self._advance = K.advance_batch if parallel else K.advance_batch_serial
         self.x = np.zeros((n, L.N_STATE))
         self.d = np.zeros((n, L.N_DISC))

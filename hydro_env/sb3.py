@@ -25,6 +25,10 @@ def _per_env(infos: dict) -> list[dict]:
 
 
 class SB3VecEnv(VecEnv):
+    """``num_envs`` envs of one config (``config`` and ``**env_kwargs`` as ElevatorOMFEnv's) in the
+    native batch; ``get_attr`` / ``set_attr`` / ``env_method`` reach the native batch
+    (``config``, ``batch``, ``render_mode``, ``render()``, ...), the same object for every index."""
+
     def __init__(self, num_envs: int = 8, seed: int | None = None, **env_kwargs):
         # SAME_STEP: SB3 expects the next flight's first observation with the last one's terminal_observation
         self.venv = ElevatorOMFVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
@@ -61,13 +65,13 @@ class SB3VecEnv(VecEnv):
         self.venv.close()
 
     def get_attr(self, attr_name, indices=None):
-        return [getattr(self.venv._env, attr_name) for _ in self._indices(indices)]
+        return [getattr(self.venv, attr_name) for _ in self._indices(indices)]
 
     def set_attr(self, attr_name, value, indices=None):
-        setattr(self.venv._env, attr_name, value)
+        setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-        return [getattr(self.venv._env, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        return [getattr(self.venv, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
         return [False for _ in self._indices(indices)]

@@ -20,21 +20,24 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import OBS_LIMIT, ElevatorOMFEnv, _check_action
+from .config import env_config
+from .env import OBS_LIMIT, _check_action, check_render_mode, env_spaces
+from .env_core import PlantBatch
 
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
 
 class ElevatorOMFVectorEnv(VectorEnv):
     """``num_envs`` copies of ``HydroOMF/ElevatorOMF-v0`` in one batch (see ElevatorOMFEnv for spaces,
-    rewards, info and arguments; ``max_episode_steps``, passed by ``gymnasium.make_vec``, caps the
-    episode; ``autoreset_mode`` NEXT_STEP or SAME_STEP, module doc). Reset options: ``scenarios``
-    and ``damaging``, one per env (None: a seeded draw / not known); other keys are ignored."""
+    rewards, info and arguments: ``config`` and ``**settings`` as there, one config for every env;
+    ``max_episode_steps``, passed by ``gymnasium.make_vec``, caps the episode; ``autoreset_mode``
+    NEXT_STEP or SAME_STEP, module doc). Reset options: ``scenarios`` and ``damaging``, one per env
+    (None: a seeded draw / not known); other keys are ignored."""
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 8, max_episode_steps: int | None = None, render_mode: str | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs):
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, config=None, **settings):
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
@@ -46,16 +49,14 @@ class ElevatorOMFVectorEnv(VectorEnv):
             mode = None
         if mode not in _MODES:
             raise ValueError(f"autoreset_mode must be one of {[m.value for m in _MODES]}, got {autoreset_mode!r}")
+        self.render_mode = check_render_mode(render_mode)
+        self.config = env_config(config, **settings)
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
-        self.render_mode = render_mode
-        # one template env owns the batch; its spaces and settings are the single env's
-        self._env = ElevatorOMFEnv(render_mode=render_mode, _n=self.num_envs, _parallel=self.num_envs > 1, **kwargs)
-        self.batch = self._env.batch
-        self.single_observation_space = self._env.observation_space
-        self.single_action_space = self._env.action_space
+        self.batch = PlantBatch(self.config, self.num_envs, parallel=self.num_envs > 1)
+        self.single_observation_space, self.single_action_space = env_spaces(self.config)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = spaces.MultiDiscrete(np.full(self.num_envs, 3))
         self._rngs = [None] * self.num_envs
@@ -68,7 +69,7 @@ class ElevatorOMFVectorEnv(VectorEnv):
         np_random with the np.random.default_rng-compatible PCG64)."""
         if self._rngs[i] is None:
             self._rngs[i] = np.random.default_rng()
-        return self._env.generator.sample(int(self._rngs[i].integers(0, 2 ** 31 - 1)))
+        return self.config.scenario_generator.sample(int(self._rngs[i].integers(0, 2 ** 31 - 1)))
 
     def _reset_one(self, i: int) -> None:
         self.batch.reset_plant(i, self._draw(i))

@@ -25,8 +25,8 @@ import numpy as np
 
 from evaluate.outputs import atomic_write_json
 from hydro_env.env import OBS_LIMIT
-from hydro_env.env_core import FEATURE_SCALE, PlantBatch, RewardConfig
-from hydro_env.params import parameter_set
+from hydro_env.config import EnvConfig
+from hydro_env.env_core import FEATURE_SCALE, PlantBatch
 from hydro_env.scenarios import OMF_KINDS, Scenario, ScenarioGenerator
 from monitors.learned import (CLIP, N_CHANNELS, DecisionRule, first_action, input_channels, mirror_channels)
 
@@ -93,12 +93,12 @@ def _as_seen(feats: np.ndarray) -> np.ndarray:
 def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, progress=None) -> Flights:
     """Every scenario flown to its end with both actuators kept, in batches of ``batch_size``
     plants of the native batch; the observed frames and labels (see the module docstring)."""
-    params = parameter_set("calibrated_nominal")
+    config = EnvConfig(decision_frames=DECISION_FRAMES, window_frames=DECISION_FRAMES)
     parts = []
     for b0 in range(0, len(scenarios), batch_size):
         chunk = scenarios[b0:b0 + batch_size]
         n = len(chunk)
-        batch = PlantBatch(n, params, DECISION_FRAMES, DECISION_FRAMES, 10.0, RewardConfig(), n > 1)
+        batch = PlantBatch(config, n, parallel=n > 1)
         for i, sc in enumerate(chunk):
             batch.reset_plant(i, sc)
         n_frames = batch.n_frames.copy()
