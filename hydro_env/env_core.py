@@ -363,7 +363,7 @@ class PlantBatch:
 
     def info_arrays(self) -> dict:
         """The info of every plant (INFO_KEYS, module doc), each an (n,) bool, int64 or float64 array
-        (the float ones are columns of one fresh table: no copies)."""
+        (the float ones are columns of one fresh table: no copies): the vector envs' info."""
         table = self._info_table(np.empty((self.n, L.N_INFO)))
         out = {k: table[:, j] if t is float else table[:, j].astype(_DTYPES[t])
                for j, (k, t) in enumerate(INFO_KEYS[:-1])}
@@ -371,10 +371,20 @@ class PlantBatch:
         return out
 
     def info(self, i: int) -> dict:
-        """Plant i's info: INFO_KEYS as Python bools, ints and floats."""
-        out = {k: t(v) for (k, t), v in zip(INFO_KEYS, self._info_table(self._info)[i].tolist())}
-        out["scenario_seed"] = int(self.seeds[i])
-        return out
+        """Plant i's info: INFO_KEYS as Python bools, ints and floats (the single env's)."""
+        return _info_dict(self._info_table(self._info)[i].tolist(), int(self.seeds[i]))
+
+    def infos(self) -> list[dict]:
+        """Every plant's ``info(i)``, from one table (SB3's per-env infos)."""
+        table = self._info_table(self._info)
+        return [_info_dict(row, int(seed)) for row, seed in zip(table.tolist(), self.seeds.tolist())]
+
+
+def _info_dict(row: list, seed: int) -> dict:
+    """One plant's info from its row of the info table (layout.I_*) and its scenario seed."""
+    out = {k: t(v) for (k, t), v in zip(INFO_KEYS, row)}
+    out["scenario_seed"] = seed
+    return out
 
 
 _DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}

@@ -12,16 +12,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .env_core import INFO_KEYS
 from .vector_env import ElevatorOMFVectorEnv
-
-_KEYS = tuple(k for k, _t in INFO_KEYS)
-
-
-def _per_env(infos: dict) -> list[dict]:
-    """The vector info (arrays) as one dict of Python values per env (SB3's layout)."""
-    cols = [infos[k].tolist() for k in _KEYS]
-    return [dict(zip(_KEYS, row)) for row in zip(*cols)]
 
 
 class SB3VecEnv(VecEnv):
@@ -38,9 +29,9 @@ class SB3VecEnv(VecEnv):
         self.render_mode = self.venv.render_mode
 
     def reset(self):
-        obs, infos = self.venv.reset(seed=self._seed)
+        obs, _infos = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's random stream
-        self.reset_infos = _per_env(infos)
+        self.reset_infos = self.venv.batch.infos()
         return obs
 
     def step_async(self, actions):
@@ -49,7 +40,7 @@ class SB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
-        out = _per_env(infos)
+        out = self.venv.batch.infos()  # = infos, one dict per env
         final = self.venv.last_final_infos
         for i in np.flatnonzero(dones):
             info = out[i] = final[int(i)]

@@ -153,9 +153,10 @@ class ElevatorOMFVectorEnv(VectorEnv):
             kept_v = np.zeros_like(v)
             kept_v[idx] = v[idx]
             final_info[k], final_info[f"_{k}"] = kept_v, done.copy()
+        final_infos = self.batch.infos()
         for i in idx:
             final_obs[i] = obs[i]
-            self.last_final_infos[int(i)] = {k: v[i].item() for k, v in final.items()}
+            self.last_final_infos[int(i)] = final_infos[i]
             self._reset_one(int(i))
         infos = self._infos()
         infos.update({"final_obs": final_obs, "_final_obs": done.copy(), "final_info": final_info,

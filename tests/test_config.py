@@ -192,6 +192,10 @@ def test_single_env_native_batch_and_sb3_adapter_of_one_config_fly_the_same():
             assert np.array_equal(obs[i], o) and {k: infos[k][i].item() for k, _t in hydro_env.INFO_KEYS} == inf
             if t:
                 assert (g[1][i], g[2][i], g[3][i]) == (r, te, tr), (t, i)
+    # the batch's three views of its one info table agree: per plant, all plants, arrays
+    arrays, per_env = venv.batch.info_arrays(), venv.batch.infos()
+    assert per_env == [venv.batch.info(i) for i in range(n)]
+    assert per_env == [{k: arrays[k][i].item() for k, _t in hydro_env.INFO_KEYS} for i in range(n)]
 
     # the SB3 adapter (SAME_STEP): terminal_observation and the last info of a finished flight
     ref = _single_env_as_a_vector(CONFIG, seed, actions, same_step=True)
