@@ -11,6 +11,7 @@ __version__ = "0.1.0"
 
 import gymnasium as _gym
 
+from .config import EnvConfig, RewardConfig  # noqa: F401,E402  (the env's settings)
 from .env import flight_steps  # noqa: E402
 from .env_core import INFO_KEYS, OMF_KIND_NAMES, STATE_NAMES  # noqa: F401,E402  (the info's tables)
 from .scenarios import ScenarioGenerator as _Generator  # noqa: E402
