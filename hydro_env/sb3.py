@@ -12,19 +12,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .env_core import INFO_KEYS
 from .vector_env import ElevatorOMFVectorEnv
-
-_KEYS = tuple(k for k, _t in INFO_KEYS)
-
-
-def _per_env(infos: dict) -> list[dict]:
-    """The vector info (arrays) as one dict of Python values per env (SB3's layout)."""
-    cols = [infos[k].tolist() for k in _KEYS]
-    return [dict(zip(_KEYS, row)) for row in zip(*cols)]
 
 
 class SB3VecEnv(VecEnv):
+    """``num_envs`` envs of one config (``config`` and ``**env_kwargs`` as ElevatorOMFEnv's) in the
+    native batch; ``get_attr`` / ``set_attr`` / ``env_method`` reach the native batch
+    (``config``, ``batch``, ``render_mode``, ``render()``, ...), the same object for every index."""
+
     def __init__(self, num_envs: int = 8, seed: int | None = None, **env_kwargs):
         # SAME_STEP: SB3 expects the next flight's first observation with the last one's terminal_observation
         self.venv = ElevatorOMFVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
@@ -34,9 +29,9 @@ class SB3VecEnv(VecEnv):
         self.render_mode = self.venv.render_mode
 
     def reset(self):
-        obs, infos = self.venv.reset(seed=self._seed)
+        obs, _infos = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's random stream
-        self.reset_infos = _per_env(infos)
+        self.reset_infos = self.venv.batch.infos()
         return obs
 
     def step_async(self, actions):
@@ -45,7 +40,7 @@ class SB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
-        out = _per_env(infos)
+        out = self.venv.batch.infos()  # = infos, one dict per env
         final = self.venv.last_final_infos
         for i in np.flatnonzero(dones):
             info = out[i] = final[int(i)]
@@ -61,13 +56,13 @@ class SB3VecEnv(VecEnv):
         self.venv.close()
 
     def get_attr(self, attr_name, indices=None):
-        return [getattr(self.venv._env, attr_name) for _ in self._indices(indices)]
+        return [getattr(self.venv, attr_name) for _ in self._indices(indices)]
 
     def set_attr(self, attr_name, value, indices=None):
-        setattr(self.venv._env, attr_name, value)
+        setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-        return [getattr(self.venv._env, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        return [getattr(self.venv, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
         return [False for _ in self._indices(indices)]

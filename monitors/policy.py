@@ -31,11 +31,11 @@ import os
 import numpy as np
 
 from hydro_env.checks import number
+from hydro_env.env_core import N_FEATURES
 
 from .features import make_features, n_features
 from .policy_format import ALGO_CLASSES, CUSTOM_POLICIES, algo_kwargs, read_config
 
-N_FEATURES = 9  # hydro_env.env_core.N_FEATURES (not imported: keeps this module light)
 BENCH_DECISION_FRAMES = 10  # the default ElevatorOMFEnv the benchmark flies
 BENCH_WINDOW_FRAMES = 10
 

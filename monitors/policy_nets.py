@@ -19,10 +19,20 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-N_FEATURES = 9
-# a frame's features as seen from lane 1 and from lane 2: own lvdt, dP, current, mode, the other
-# lane's, then the surface command (hydro_env.env_core.FEATURES order: lvdt 0 1, dP 2 3, i 4 5, cmd 6, mode 7 8)
-LANE_VIEW = ((0, 2, 4, 7, 1, 3, 5, 8, 6), (1, 3, 5, 8, 0, 2, 4, 7, 6))
+from hydro_env.env_core import N_FEATURES
+
+from .base import COMMAND, CURRENT, DELTA_P, LVDT, MODE
+
+
+def _lane_view(own: int) -> tuple[int, ...]:
+    """A frame's feature columns as seen from lane ``own`` (0 or 1): its LVDT, dP, current and
+    mode, the other lane's, then the surface command."""
+    other = 1 - own
+    return tuple(c[k] for k in (own, other) for c in (LVDT, DELTA_P, CURRENT, MODE)) + (COMMAND,)
+
+
+LANE_VIEW = (_lane_view(0), _lane_view(1))
+assert LANE_VIEW == ((0, 2, 4, 7, 1, 3, 5, 8, 6), (1, 3, 5, 8, 0, 2, 4, 7, 6))
 
 
 def _mlp(sizes, act) -> nn.Sequential:

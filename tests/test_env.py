@@ -405,3 +405,36 @@ def test_a_diverging_plant_ends_only_its_own_flight():
     env.batch.x[0, 0] = np.inf
     _o, r, term, trunc, info = env.step(0)
     assert trunc and not term and info["diverged"] and r == 0.0
+
+
+@pytest.mark.parametrize("omf_lane, act_lane, act_at_s, verdict", [
+    (0, 2, 0.5, "false_passivation"), (1, 1, 1.5, "detection"), (1, 1, 0.5, "early"), (2, 1, 1.5, "wrong_lane")])
+def test_outcome_record_says_what_a_passivation_was(omf_lane, act_lane, act_at_s, verdict):
+    """env.outcome() is hydro_env.outcome's record of the flight: a passivation of the failed lane
+    after the onset is a detection (at its latched time), before it early, of the other lane wrong,
+    on a healthy flight false; the reward's false-passivation term agrees."""
+    from hydro_env.outcome import OUTCOME_KEYS, passivation_verdict
+    d = {"seed": 5, "duration_s": 2.0}
+    if omf_lane:
+        d["omf"] = {"kind": "electrical_liquid", "lane": omf_lane, "onset_s": 1.0, "frequency_hz": 3.0,
+                    "amplitude": 2.0, "waveform": "sine", "phase_rad": 0.0}
+    env = ElevatorOMFEnv()
+    env.reset(options={"scenario": Scenario.from_dict(d)})
+    false_term, t_act = [], None
+    for k in range(200):
+        t = env.batch.frame[0] * env.batch.frame_s
+        a = act_lane if t_act is None and t >= act_at_s else 0
+        t_act = t if a else t_act
+        _o, _r, term, trunc, info = env.step(a)
+        if a:
+            false_term.append(info["reward_false_passivation"])
+        if term or trunc:
+            break
+    o = env.outcome()
+    assert tuple(o) == OUTCOME_KEYS and passivation_verdict(omf_lane, 1.0, act_lane, t_act) == verdict
+    assert o["detected"] == (verdict == "detection") and o["early_passivation"] == (verdict == "early")
+    assert o["wrong_lane"] == (verdict == "wrong_lane") and o["false_passivation"] == (verdict == "false_passivation")
+    assert o[f"passivated_{act_lane}"] and not o[f"passivated_{3 - act_lane}"]
+    assert o["detection_time_s"] == (pytest.approx(t_act) if verdict == "detection" else None)
+    assert (false_term[0] < 0) == (verdict != "detection")  # the reward penalises all but a detection
+    assert o["flight_s"] == pytest.approx(info["time_s"]) and o["budget_used"] == pytest.approx(info["budget_used"])
