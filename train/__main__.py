@@ -1,7 +1,8 @@
 """``python -m train --algo ppo|recurrent-ppo|dqn [--config FILE] [--total-steps N] [--n-envs N] [--seed S]
 [--out DIR] [--resume CHECKPOINT]``: train an OMF detection policy with RL (docs/training.md);
 ``python -m train --algo supervised|bc|dagger [--teacher NAME] [--minutes M] --out DIR``: a learned
-detector from labelled flights (train/supervised.py, docs/learned_monitors.md)."""
+detector from labelled flights (train/supervised.py, docs/learned_monitors.md);
+``python -m train --algo finetune --init DETECTOR --out DIR``: PPO fine-tuning of one (train/finetune.py)."""
 from __future__ import annotations
 
 import os
@@ -19,7 +20,7 @@ from .config import ALGOS, ConfigError  # noqa: E402
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
-    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger "
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune "
                                    "(a learned detector: python -m train --algo supervised --help)")
     ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
     ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
@@ -48,6 +49,9 @@ def main(argv=None) -> int:
     if algo in LEARNED_ALGOS:  # learned detectors from labelled flights (train/supervised.py)
         from .supervised import main as learned_main
         return learned_main(argv)
+    if algo == "finetune":  # PPO fine-tuning of a learned detector (train/finetune.py)
+        from .finetune import main as finetune_main
+        return finetune_main(argv)
     args = build_parser().parse_args(argv)
     from .trainer import train
     try:

@@ -59,6 +59,41 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
     return labels
 
 
+def cached_flights(data: str | None, name: str, make, log=print) -> D.Flights:
+    """Keep-flights ``name`` from the cache folder ``data`` (``<data>/<name>.npz``) when there, else
+    ``make()``, saved there (atomically) when ``data`` is given."""
+    path = os.path.join(data, f"{name}.npz") if data else None
+    if path and os.path.exists(path):
+        log(f"loading {path}")
+        return D.Flights.load(path)
+    fl = make()
+    if path:
+        os.makedirs(data, exist_ok=True)
+        fl.save(path)
+    return fl
+
+
+def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print) -> D.Flights:
+    """The keep-flights the decision rule is chosen on: ``dev`` and ``stress_dev`` (never ``test``,
+    ``large``, ``stress`` or ``sweep``), at ``tune_scale`` of their size, cached in ``data``."""
+    sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
+    n_dev = max(1, int(round(200 * tune_scale)))
+    return D.Flights.concat([
+        cached_flights(data, "dev" + sfx, lambda: D.fly_keep(suite_scenarios("dev", n_dev), family="dev"), log),
+        cached_flights(data, "stress_dev" + sfx, lambda: D.fly_keep(stress_scenarios("stress_dev", 0.5 * tune_scale),
+                                                                    family="stress_dev"), log)])
+
+
+def tune_and_report(weights_arrays: dict, arch: dict, tune_fl: D.Flights, log=print):
+    """The decision rule chosen on the tuning flights for the exported network: (rule, table, chosen row)."""
+    weights = CNNWeights(weights_arrays, tuple(arch["strides"]))
+    traces = D.probability_traces(weights, arch, tune_fl)
+    rule, table = D.tune_rule(traces, tune_fl)
+    chosen = next(r for r in table if r["threshold"] == rule.threshold and r["persistence"] == rule.persistence)
+    log(f"  rule: threshold {rule.threshold}, persistence {rule.persistence}: {chosen}")
+    return rule, table, chosen
+
+
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
         tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
@@ -87,15 +122,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     t_start = time.perf_counter()
 
     def cached(name, make):
-        path = os.path.join(data, f"{name}.npz") if data else None
-        if path and os.path.exists(path):
-            log(f"loading {path}")
-            return D.Flights.load(path)
-        fl = make()
-        if path:
-            os.makedirs(data, exist_ok=True)
-            fl.save(path)
-        return fl
+        return cached_flights(data, name, make, log)
 
     log(f"[1/4] training flights (scale {data_scale})")
     train_fl = cached("train" if data_scale == 1.0 else f"train_x{data_scale:g}",
@@ -105,12 +132,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         f"in {t_data:.0f} s")
 
     log("[2/4] tuning flights: dev + stress_dev keep-flights")
-    sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
-    n_dev = max(1, int(round(200 * tune_scale)))
-    tune_fl = D.Flights.concat([
-        cached("dev" + sfx, lambda: D.fly_keep(suite_scenarios("dev", n_dev), family="dev")),
-        cached("stress_dev" + sfx, lambda: D.fly_keep(stress_scenarios("stress_dev", 0.5 * tune_scale),
-                                                      family="stress_dev"))])
+    tune_fl = tuning_flights(data, tune_scale, log)
     if algo == "supervised":
         labels = D.step_labels(train_fl)[1]
     else:
@@ -136,13 +158,9 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
             net, arch, more = D.train_network(train_fl, visited, cfg, log=log, start=(net, arch))
             curve.extend(more)
     weights_arrays = net.export()
-    weights = CNNWeights(weights_arrays, tuple(arch["strides"]))
     t_train = time.perf_counter() - t_start - t_data
     log("[4/4] decision rule on dev + stress_dev")
-    traces = D.probability_traces(weights, arch, tune_fl)
-    rule, table = D.tune_rule(traces, tune_fl)
-    chosen = next(r for r in table if r["threshold"] == rule.threshold and r["persistence"] == rule.persistence)
-    log(f"  rule: threshold {rule.threshold}, persistence {rule.persistence}: {chosen}")
+    rule, table, chosen = tune_and_report(weights_arrays, arch, tune_fl, log)
     card = {
         "name": os.path.basename(os.path.normpath(out)), "algo": algo, "teacher": teacher, "seed": seed,
         "data": {"mixture": [{"family": n, "flights": k} for n, _g, k in D.training_mixture(data_scale)],
