@@ -262,8 +262,8 @@ def _ppo_class():
     class StepLabels(BaseCallback):
         """Per rollout step and env: the truth label of the observation the action was chosen on (0 keep,
         the failed lane from onset + 1 frame, -1 latched: passivated or a reset observation), plus the
-        learning curve (per rollout: flights ended, their outcomes under the stochastic policy) and the
-        wall-clock stop."""
+        learning curve (per rollout: flights ended, their outcomes under the stochastic policy, and the
+        supervised phase's loss of the update before the rollout) and the wall-clock stop."""
 
         def __init__(self, deadline: float, log=print):
             super().__init__()
