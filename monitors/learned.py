@@ -45,21 +45,23 @@ MIRROR = np.array([1, 0, 3, 2, 5, 4, 7, 6, 8, 9, 10, 11, 12])
 MIRROR_SIGN = np.array([1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1, -1, -1], dtype=np.float32)
 
 
-def input_channels(window: np.ndarray) -> np.ndarray:
-    """(N_CHANNELS, T) float32 network input from a (T, 9) window of physical frames, or a batch
-    (B, N_CHANNELS, T) from (B, T, 9)."""
-    w = np.asarray(window, dtype=np.float32)
+def channel_list(w, detrend) -> list:
+    """The ``N_CHANNELS`` channels, unclipped, of a (..., T, 9) window of physical frames ``w``
+    (numpy or torch: ``detrend(x)`` takes each series' mean over time off)."""
     lv1, lv2 = w[..., LVDT[0]], w[..., LVDT[1]]  # in
     dp1, dp2 = w[..., DELTA_P[0]], w[..., DELTA_P[1]]  # psi
     i1, i2 = w[..., CURRENT[0]], w[..., CURRENT[1]]  # mA
     cmd = w[..., COMMAND]  # deg
+    return [lv1 / 1.0, lv2 / 1.0, detrend(lv1) / 0.05, detrend(lv2) / 0.05, dp1 / 1000.0, dp2 / 1000.0,
+            i1 / 2.0, i2 / 2.0, cmd / 10.0, detrend(cmd) / 5.0, (lv1 - lv2) / 0.005, (dp1 - dp2) / 500.0,
+            (i1 - i2) / 0.5]
 
-    def detrend(x):
-        return x - x.mean(axis=-1, keepdims=True)
 
-    ch = np.stack([lv1 / 1.0, lv2 / 1.0, detrend(lv1) / 0.05, detrend(lv2) / 0.05, dp1 / 1000.0, dp2 / 1000.0,
-                   i1 / 2.0, i2 / 2.0, cmd / 10.0, detrend(cmd) / 5.0, (lv1 - lv2) / 0.005, (dp1 - dp2) / 500.0,
-                   (i1 - i2) / 0.5], axis=-2)
+def input_channels(window: np.ndarray) -> np.ndarray:
+    """(N_CHANNELS, T) float32 network input from a (T, 9) window of physical frames, or a batch
+    (B, N_CHANNELS, T) from (B, T, 9)."""
+    w = np.asarray(window, dtype=np.float32)
+    ch = np.stack(channel_list(w, lambda x: x - x.mean(axis=-1, keepdims=True)), axis=-2)
     return np.clip(ch, -CLIP, CLIP)
 
 

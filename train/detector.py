@@ -421,8 +421,10 @@ def _bad(row: dict) -> int:
 
 
 # ------------------------------------------------------------------ the whole recipe
-def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, card: dict) -> None:
-    """detector.npz (float arrays only) and detector.json (architecture, rule, card; strict JSON), atomically."""
+def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, card: dict,
+                   files: dict | None = None) -> None:
+    """detector.npz (float arrays only) and detector.json (architecture, rule, card; strict JSON), atomically,
+    and ``files`` (name -> JSON-able object: curve.json, rule_table.json) beside them."""
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, "detector.tmp.npz")
     np.savez(tmp, **weights)
@@ -430,3 +432,5 @@ def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, c
     doc = {"format": "hydro-omf learned detector 1", "architecture": arch,
            "decision_rule": dataclasses.asdict(rule), **card}
     atomic_write_json(os.path.join(folder, "detector.json"), doc)
+    for name, obj in (files or {}).items():
+        atomic_write_json(os.path.join(folder, name), obj, indent=1)

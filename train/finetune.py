@@ -38,9 +38,9 @@ import time
 
 import numpy as np
 
-from evaluate.outputs import atomic_write_json, check_output_dir
+from evaluate.outputs import check_output_dir
 from hydro_env.env_core import FEATURE_SCALE, FEATURES, RewardConfig
-from monitors.learned import CLIP, DETECTOR_FILES, MIRROR, MIRROR_SIGN, N_CHANNELS, is_detector
+from monitors.learned import CLIP, DETECTOR_FILES, MIRROR, MIRROR_SIGN, N_CHANNELS, channel_list, is_detector
 
 from . import detector as D
 from .model_io import versions
@@ -81,15 +81,8 @@ def torch_input_channels(obs, window_frames: int):
     b = obs.shape[0]
     scale = torch.as_tensor(FEATURE_SCALE, dtype=torch.float64)
     w = (obs.to(torch.float64).reshape(b, window_frames, len(FEATURES)) * scale).to(torch.float32)
-    lv1, lv2, dp1, dp2, i1, i2, cmd = (w[..., j] for j in range(7))  # FEATURES order
-
-    def detrend(x):
-        return x - x.mean(dim=-1, keepdim=True)
-
-    ch = torch.stack([lv1 / 1.0, lv2 / 1.0, detrend(lv1) / 0.05, detrend(lv2) / 0.05, dp1 / 1000.0, dp2 / 1000.0,
-                      i1 / 2.0, i2 / 2.0, cmd / 10.0, detrend(cmd) / 5.0, (lv1 - lv2) / 0.005, (dp1 - dp2) / 500.0,
-                      (i1 - i2) / 0.5], dim=-2)
-    return torch.clamp(ch, -CLIP, CLIP)
+    ch = channel_list(w, lambda x: x - x.mean(dim=-1, keepdim=True))
+    return torch.clamp(torch.stack(ch, dim=-2), -CLIP, CLIP)
 
 
 def _modules():
@@ -431,9 +424,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
         "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
     }
     log("[3/3] writing")
-    D.write_detector(out, weights, arch, rule, card)
-    for name, obj in (("curve.json", cb.curve), ("rule_table.json", table)):
-        atomic_write_json(os.path.join(out, name), obj, indent=1)
+    D.write_detector(out, weights, arch, rule, card, {"curve.json": cb.curve, "rule_table.json": table})
     log(f"wrote {out}/ in {time.perf_counter() - t_start:.0f} s")
     return out
 

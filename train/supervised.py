@@ -23,7 +23,6 @@ import numpy as np
 
 from evaluate.benchmark.stress import stress_scenarios
 from evaluate.benchmark.suites import suite_scenarios
-from evaluate.outputs import atomic_write_json
 from hydro_env.env_core import FEATURE_SCALE
 from monitors.learned import CNNWeights
 from monitors.registry import make_monitor
@@ -173,9 +172,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                         "total": round(time.perf_counter() - t_start, 1)},
         "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
     }
-    D.write_detector(out, weights_arrays, arch, rule, card)
-    for name, obj in (("curve.json", curve), ("rule_table.json", table)):
-        atomic_write_json(os.path.join(out, name), obj, indent=1)
+    D.write_detector(out, weights_arrays, arch, rule, card, {"curve.json": curve, "rule_table.json": table})
     log(f"wrote {out}/ in {time.perf_counter() - t_start:.0f} s")
     return out
 
