@@ -204,7 +204,7 @@ def test_training_command_refuses_bad_input(tmp_path):
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
-@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125"])
+@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (dev + stress_dev only), and the main job scores it."""
