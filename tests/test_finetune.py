@@ -143,3 +143,15 @@ def test_bad_input_is_refused_before_any_work(tmp_path, capsys):
     from train.__main__ import main
     assert main(["--algo", "finetune", "--init", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
     assert "--init" in capsys.readouterr().err
+
+
+def test_fine_tuning_is_deterministic_with_a_seed():
+    def once():
+        m, _w, _a, _c = FT.build_model(INIT, n_envs=2, seed=5, ppo={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+                                       value_warmup=0)
+        _F, StepLabels = FT._ppo_class()
+        m.learn(total_timesteps=64, callback=StepLabels(float("inf"), log=lambda *a: None))
+        m.get_env().close()
+        return m.policy.export()
+    a, b = once(), once()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
