@@ -162,6 +162,13 @@ def collect_training_flights(scale: float = 1.0, seed_name: str = "train", log=p
     return Flights.concat(parts)
 
 
+def truth_label(t_act, onset_s, lane):
+    """The class an action latched at ``t_act`` should be (arrays broadcast): the failed ``lane``
+    once the passivation would be latched at >= onset + 1 frame (a detection, never early), else 0
+    (keep; ``lane`` 0 on a healthy flight)."""
+    return np.where(t_act >= onset_s + FRAME_S, lane, 0).astype(np.int64)
+
+
 def step_labels(fl: Flights) -> tuple[np.ndarray, np.ndarray]:
     """(F, steps) window end frame of each decision step and its class label (0 keep, else the lane;
     -1 unused): the OMF is active when the passivation that step would command is latched at a time
@@ -169,8 +176,7 @@ def step_labels(fl: Flights) -> tuple[np.ndarray, np.ndarray]:
     steps = fl.budget.shape[1] - 1
     end = 1 + DECISION_FRAMES * np.arange(1, steps + 1)  # frames seen after step k (exclusive end)
     t_act = end * FRAME_S  # the time at which an action chosen on this window is latched
-    active = t_act[None, :] >= fl.onset_s[:, None] + FRAME_S
-    y = np.where(active, fl.lane[:, None], 0)
+    y = truth_label(t_act[None, :], fl.onset_s[:, None], fl.lane[:, None])
     y[decision_steps(fl)[:, None] <= np.arange(steps)[None, :]] = -1  # past a flight's own end: unused
     return np.broadcast_to(end, y.shape), y
 
@@ -212,11 +218,15 @@ def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=STR
             self.hidden = nn.Linear(3 * c_in, hidden)
             self.out = nn.Linear(hidden, 3)
 
-        def forward(self, x):
+        def features(self, x):
+            """The hidden layer: the convolutions, pooled (mean, max, last), through ``hidden``."""
             for conv in self.convs:
                 x = torch.relu(conv(x))
             z = torch.cat([x.mean(dim=2), x.amax(dim=2), x[:, :, -1]], dim=1)
-            return self.out(torch.relu(self.hidden(z)))
+            return torch.relu(self.hidden(z))
+
+        def forward(self, x):
+            return self.out(self.features(x))
 
         def export(self) -> dict:
             out = {}

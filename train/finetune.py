@@ -42,12 +42,12 @@ from evaluate.outputs import check_output_dir
 from hydro_env.checks import integer, number
 from hydro_env.config import RewardConfig
 from hydro_env.env_core import FEATURE_SCALE, FEATURES
+from monitors.base import MODE
 from monitors.learned import CLIP, DETECTOR_FILES, MIRROR, MIRROR_SIGN, N_CHANNELS, channel_list, is_detector
 
 from . import detector as D
 from .model_io import versions
 
-MODE = (FEATURES.index("mode_1"), FEATURES.index("mode_2"))
 ARCH_KEYS = ("window_frames", "channels", "strides", "kernel", "hidden")
 
 
@@ -108,18 +108,12 @@ def _modules():
             self.value = nn.Sequential(nn.Linear(int(arch["hidden"]) + 1, value_hidden), nn.Tanh())
             self.latent_dim_pi, self.latent_dim_vf = 3, value_hidden
 
-        def _hidden(self, x):
-            for conv in self.net.convs:
-                x = torch.relu(conv(x))
-            z = torch.cat([x.mean(dim=2), x.amax(dim=2), x[:, :, -1]], dim=1)
-            return torch.relu(self.net.hidden(z))
-
         def detector(self, obs):
             """(log-probabilities (B, 3) of the symmetrised detector, lane-invariant hidden (B, H))."""
             x = torch_input_channels(obs, self.window)
             xm = x[:, self.mirror, :] * self.mirror_sign
             b = x.shape[0]
-            h = self._hidden(torch.cat([x, xm]))
+            h = self.net.features(torch.cat([x, xm]))
             lp = torch.log_softmax(self.net.out(h), dim=1)
             lp = torch.logaddexp(lp[:b], lp[b:][:, self.swap]) - math.log(2.0)
             return lp, h[:b] + h[b:]
@@ -282,7 +276,7 @@ def _ppo_class():
             infos, dones = self.locals["infos"], np.asarray(self.locals["dones"], bool)
             col = {k: np.array([inf[k] for inf in infos]) for k in
                    ("time_s", "omf_onset_s", "omf_lane", "passivated_1", "passivated_2", "budget_used", "damaging")}
-            lab = np.where(col["time_s"] >= col["omf_onset_s"] + D.FRAME_S, col["omf_lane"], 0).astype(np.int64)
+            lab = D.truth_label(col["time_s"], col["omf_onset_s"], col["omf_lane"])
             lab[col["passivated_1"] | col["passivated_2"] | dones] = -1
             self.current = lab
             self.ret += np.asarray(self.locals["rewards"], np.float64)
