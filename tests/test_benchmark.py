@@ -80,6 +80,19 @@ def test_large_and_stress_suites_are_fixed_and_held_out():
         B.suite_scenarios("train")
 
 
+def test_wide_suite_is_fixed_and_held_out():
+    """The wide suite (the wide families past the stress design) is fixed, and none of its flights is
+    one of another suite (tests/test_learned.py: nor one the wide training mixture flies)."""
+    from evaluate.benchmark.stress import WIDE_FAMILIES
+    wide = B.suite_scenarios("wide")
+    assert len(wide) == sum(n // 2 for _s, _h, n in WIDE_FAMILIES.values()) == 750
+    assert B.suite_hash(wide) == "48a9434b0e0b1010"
+    assert sum(s.omf is None for s in wide) == 452
+    fp = {s.fingerprint() for s in wide}
+    for name in ("dev", "test", "large", "stress", "stress_dev"):
+        assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
+
+
 def test_bad_monitor_names():
     with pytest.raises(ValueError, match="unknown monitor"):
         R.make_monitor("no_such_monitor")

@@ -155,3 +155,22 @@ def test_fine_tuning_is_deterministic_with_a_seed():
         return m.policy.export()
     a, b = once(), once()
     assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_checkpoints_are_kept_and_the_best_on_the_tuning_flights_is_written(tmp_path, tiny_data):
+    """With --checkpoint-every the card lists every kept network with its rule's tuning row, and the
+    folder holds the one train.detector.select_checkpoint picks (its weights and its rule)."""
+    from train import detector as D
+    out = _tiny(str(tmp_path / "ftc"), tiny_data, value_warmup=0, checkpoint_every=64)
+    card = json.load(open(os.path.join(out, "detector.json")))
+    rows = card["training"]["checkpoints"]
+    assert [r["steps"] for r in rows] == [64, 128]
+    best = rows[D.select_checkpoint(rows)]
+    assert card["training"]["kept_steps"] == best["steps"]
+    assert (card["decision_rule"]["threshold"], card["decision_rule"]["persistence"]) == \
+        (best["threshold"], best["persistence"])
+    for k in FT.CHECKPOINT_KEYS:
+        assert card["rule_on_tuning_suites"][k] == best[k], k
+    with pytest.raises(ValueError, match="--checkpoint-every"):
+        FT.run(INIT, str(tmp_path / "o"), checkpoint_every=-1)
+    assert not os.path.exists(tmp_path / "o")

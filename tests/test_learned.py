@@ -201,6 +201,8 @@ def test_training_command_refuses_bad_input(tmp_path):
         run("supervised", str(tmp_path / "s"), minutes=0)
     with pytest.raises(ValueError, match="allowed"):
         run("ppo", str(tmp_path / "s"))
+    with pytest.raises(ValueError, match="--mixture must be one of"):
+        run("supervised", str(tmp_path / "s"), mixture="huge")
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
@@ -268,3 +270,39 @@ def test_replay_and_selection_edges():
              dict(row, threshold=0.99, persistence=1, false_passivations=0, wrong_lane=0, omf_detected=4),
              dict(row, threshold=0.999, persistence=1, false_passivations=0, wrong_lane=0, omf_detected=3)]
     assert D.select_rule(table) == DecisionRule(0.999, 1)  # 0.99 alone is clean but its looser neighbour is not
+
+
+def test_checkpoint_selection_prefers_clean_then_catches():
+    """A checkpoint with a bad passivation on the tuning flights never beats a clean one, however many
+    it catches; among clean ones the most damaging, then OMF catches, then the lower latency; a tie
+    goes to the later checkpoint."""
+    row = dict(early_passivations=0, wrong_lane=0, false_passivations=0, damaging_detected=10, omf_detected=20,
+               latency_periods_median=1.0)
+    rows = [dict(row, false_passivations=1, damaging_detected=12), dict(row), dict(row, omf_detected=19)]
+    assert D.select_checkpoint(rows) == 1
+    assert D.select_checkpoint([dict(row, latency_periods_median=0.5), dict(row)]) == 0
+    assert D.select_checkpoint([dict(row), dict(row, latency_periods_median=None)]) == 0
+    assert D.select_checkpoint([dict(row), dict(row)]) == 1
+    assert D.select_checkpoint([dict(row, wrong_lane=2), dict(row, early_passivations=1)]) == 1  # fewer bad ones
+
+
+def test_training_mixtures():
+    """The wide mixture is the standard one plus the wide families (each drawing valid scenarios with
+    seeds of its own); an unknown mixture is refused, naming the option and the allowed ones."""
+    from evaluate.benchmark.stress import STRESS_FAMILIES, WIDE_FAMILIES, family_generator
+    std = D.training_mixture(1.0)
+    wide = D.training_mixture(1.0, "wide")
+    assert [m[0] for m in wide[:len(std)]] == [m[0] for m in std]
+    assert [m[0] for m in wide[len(std):]] == list(WIDE_FAMILIES)
+    assert not set(WIDE_FAMILIES) & set(STRESS_FAMILIES)
+    assert sum(n for _f, _g, n in wide) == sum(n for _f, _g, n in std) + sum(v[2] for v in WIDE_FAMILIES.values())
+    sc = family_generator("high_load_wide").sample(3)
+    assert sc.hinge_moment.limit_inlbf == 23200.0
+    assert family_generator("spring_wide").sample(0).omf.kind == "spring_rupture"
+    held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev") for s in suite_scenarios(name)}
+    for f, g, n in wide:
+        assert not held_out & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f
+    with pytest.raises(ValueError, match="--mixture.*allowed.*standard.*wide"):
+        D.training_mixture(1.0, "huge")
+    with pytest.raises(ValueError, match="unknown stress family 'nope'.*rate_limit_wide"):
+        family_generator("nope")

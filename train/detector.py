@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evaluate.benchmark.scoring import leaderboard_row
-from evaluate.benchmark.stress import STRESS_FAMILIES, family_generator
+from evaluate.benchmark.stress import STRESS_FAMILIES, WIDE_FAMILIES, family_generator
 from evaluate.outputs import atomic_write_json
 from hydro_env.env import OBS_LIMIT
 from hydro_env.config import EnvConfig
@@ -144,18 +144,31 @@ def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, 
 
 
 # ------------------------------------------------------------------ training data
-# the training mixture: (generator settings, flights); the stress families' settings with seeds of
-# their own ("train/<family>/i"), beside the default generator, so the data covers the envelope
-def training_mixture(scale: float = 1.0) -> list[tuple[str, ScenarioGenerator, int]]:
+# the training mixtures: (family, generator, flights). "standard": the stress families' settings with
+# seeds of their own ("train/<family>/i") beside the default generator, so the data covers the
+# envelope; "wide": the standard mixture plus the wide families of evaluate.benchmark.stress, which go
+# past the stress design to the generator's limits (rate, load, noise, OMFs in the worst corner)
+TRAINING_MIXTURES = ("standard", "wide")
+
+
+def training_mixture(scale: float = 1.0, mixture: str = "standard") -> list[tuple[str, ScenarioGenerator, int]]:
+    if mixture not in TRAINING_MIXTURES:
+        raise ValueError(f"--mixture: {mixture!r} is not a training mixture; allowed: {list(TRAINING_MIXTURES)}")
     mix = [("default", ScenarioGenerator(), 1200), ("default_omf", ScenarioGenerator(healthy_fraction=0.2), 400)]
     for fam, (_s, healthy, _n) in STRESS_FAMILIES.items():
         mix.append((fam, family_generator(fam), 300 if healthy > 0 else 150))
+    if mixture == "wide":
+        mix.extend((fam, family_generator(fam), n) for fam, (_s, _h, n) in WIDE_FAMILIES.items())
     return [(name, gen, max(1, int(round(scale * n)))) for name, gen, n in mix]
 
 
-def collect_training_flights(scale: float = 1.0, seed_name: str = "train", log=print) -> Flights:
+def collect_training_flights(scale: float = 1.0, seed_name: str = "train", log=print, mixture: str = "standard",
+                             skip: tuple[str, ...] = ()) -> Flights:
+    """Keep-flights of every family of the mixture (but those in ``skip``), family after family."""
     parts = []
-    for name, gen, n in training_mixture(scale):
+    for name, gen, n in training_mixture(scale, mixture):
+        if name in skip:
+            continue
         t0 = time.perf_counter()
         parts.append(fly_keep(gen.suite(f"{seed_name}/{name}", n), family=name))
         log(f"  flew {n:5d} {name} keep-flights in {time.perf_counter() - t0:6.1f} s")
@@ -417,12 +430,23 @@ def select_rule(table: list[dict], margin_steps: int = 1) -> DecisionRule:
         print(f"  select_rule: no rule is free of false / early / wrong-lane passivations on the tuning flights; "
               f"the best has {fewest}", flush=True)
 
-    def lat(r):
-        v = r["latency_periods_median"]
-        return 1e9 if v is None or not math.isfinite(v) else v
-
-    best = max(ok, key=lambda r: (r["damaging_detected"], r["omf_detected"], -lat(r)))
+    best = max(ok, key=lambda r: (r["damaging_detected"], r["omf_detected"], -_latency(r)))
     return DecisionRule(best["threshold"], best["persistence"])
+
+
+def select_checkpoint(rows: list[dict]) -> int:
+    """The index of the best of several networks, each given by the leaderboard row of its own chosen
+    rule on the tuning flights: free of false / early / wrong-lane passivations first, then the most
+    damaging OMFs caught, the most OMFs caught, the lowest median latency; on a tie the later one."""
+    keys = [(_bad(r) == 0, -_bad(r), r["damaging_detected"], r["omf_detected"], -_latency(r), i)
+            for i, r in enumerate(rows)]
+    return max(keys)[-1]
+
+
+def _latency(row: dict) -> float:
+    """A row's median latency in periods, for sorting (none: last)."""
+    v = row["latency_periods_median"]
+    return 1e9 if v is None or not math.isfinite(v) else v
 
 
 def _bad(row: dict) -> int:

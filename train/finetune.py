@@ -49,6 +49,9 @@ from . import detector as D
 from .model_io import versions
 
 ARCH_KEYS = ("window_frames", "channels", "strides", "kernel", "hidden")
+# what the card records of each checkpoint's chosen rule on the tuning flights
+CHECKPOINT_KEYS = ("damaging_detected", "omf_detected", "false_passivations", "early_passivations", "wrong_lane",
+                   "latency_periods_median")
 
 
 # ------------------------------------------------------------------ the detector as a torch module
@@ -254,10 +257,12 @@ def _ppo_class():
         learning curve (per rollout: flights ended, their outcomes under the stochastic policy, and the
         supervised phase's loss of the update before the rollout) and the wall-clock stop."""
 
-        def __init__(self, deadline: float, log=print):
+        def __init__(self, deadline: float, log=print, checkpoint_every: int = 0):
             super().__init__()
             self.deadline, self.log = deadline, log
             self.curve, self.t0 = [], time.perf_counter()
+            # (steps, exported weights) every ``checkpoint_every`` environment steps (0: none)
+            self.checkpoint_every, self.checkpoints = int(checkpoint_every), []
 
         def _on_training_start(self) -> None:
             self.current = np.full(self.model.n_envs, -1, np.int64)  # the first observation is a reset one
@@ -310,6 +315,9 @@ def _ppo_class():
             self.curve.append(row)
             self.log("  " + "  ".join(f"{k} {v}" for k, v in row.items()))
             self._new_stats()
+            n = self.checkpoint_every
+            if n and self.model.num_timesteps >= n * (len(self.checkpoints) + 1):
+                self.checkpoints.append((int(self.model.num_timesteps), self.model.policy.export()))
 
     return FinetunePPO, StepLabels
 
@@ -350,8 +358,12 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
 def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.0, n_envs: int = 16, seed: int = 0,
         data: str | None = None, reward: dict | None = None, ppo: dict | None = None, aux_coef: float = 1.0,
         value_warmup: int = 2, tune_scale: float = 1.0, torch_threads: int = 1, command: list[str] | None = None,
-        log=print) -> str:
-    """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``."""
+        checkpoint_every: int = 0, log=print) -> str:
+    """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``.
+
+    With ``checkpoint_every`` > 0 the network is also kept every that many environment steps; each
+    kept network and the last one get their own rule on dev + stress_dev, and the folder holds the
+    best of them by :func:`train.detector.select_checkpoint` (the tuning flights only)."""
     # every argument checked before any work
     load_detector(init)
     total_steps = _check("--total-steps", total_steps, 1, 10**9, int)
@@ -362,6 +374,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     value_warmup = _check("--value-warmup", value_warmup, 0, 1000, int)
     tune_scale = _check("tune_scale", tune_scale, 1e-3, 1.0)
     torch_threads = _check("--torch-threads", torch_threads, 1, 64, int)
+    checkpoint_every = _check("--checkpoint-every", checkpoint_every, 0, 10**9, int)
     ppo = {**PPO_DEFAULTS, **(ppo or {})}
     unknown = sorted(set(ppo) - set(PPO_DEFAULTS))
     if unknown:
@@ -392,7 +405,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     log(f"[1/3] PPO from {init}: n_envs {n_envs}, up to {total_steps} steps or {minutes:g} min")
     model, w0, arch, card0 = build_model(init, n_envs, seed, reward_cfg, ppo, aux_coef, value_warmup)
     _F, StepLabels = _ppo_class()
-    cb = StepLabels(time.perf_counter() + 60.0 * minutes, log)
+    cb = StepLabels(time.perf_counter() + 60.0 * minutes, log, checkpoint_every)
     t_learn = time.perf_counter()
     model.learn(total_timesteps=total_steps, callback=cb)
     learn_s = time.perf_counter() - t_learn
@@ -404,7 +417,18 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
 
     log("[2/3] decision rule on dev + stress_dev keep-flights")
     tune_fl = tuning_flights(data, tune_scale, log)
-    rule, table, chosen = tune_and_report(weights, arch, tune_fl, log)
+    candidates = [(s, w) for s, w in cb.checkpoints if s < steps] + [(steps, weights)]
+    tuned = []
+    for k, (s_k, w_k) in enumerate(candidates):
+        if len(candidates) > 1:
+            log(f"  checkpoint {k + 1}/{len(candidates)} at {s_k} steps")
+        tuned.append((s_k, w_k, *tune_and_report(w_k, arch, tune_fl, log)))
+    best = D.select_checkpoint([t[4] for t in tuned])
+    kept_steps, weights, rule, table, chosen = tuned[best]
+    checkpoint_rows = [{"steps": t[0], "threshold": t[2].threshold, "persistence": t[2].persistence,
+                        **{k: t[4][k] for k in CHECKPOINT_KEYS}} for t in tuned]
+    if len(candidates) > 1:
+        log(f"  kept the network at {kept_steps} steps (checkpoint {best + 1} of {len(candidates)})")
     card = {
         "name": os.path.basename(os.path.normpath(out)), "algo": "finetune", "teacher": None, "seed": seed,
         "init": {"path": os.path.abspath(init), "name": card0.get("name"), "algo": card0.get("algo"),
@@ -413,6 +437,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
         "training": {"ppo": ppo, "n_envs": n_envs, "reward": vars(reward_cfg), "aux_coef": aux_coef,
                      "value_warmup": value_warmup, "total_steps_asked": total_steps, "minutes": minutes,
                      "steps": steps, "updates": model.rollouts, "steps_per_s": round(steps / max(learn_s, 1e-9), 1),
+                     "checkpoint_every": checkpoint_every, "kept_steps": kept_steps, "checkpoints": checkpoint_rows,
                      "env": {"window_frames": int(arch["window_frames"]), "decision_frames": D.DECISION_FRAMES}},
         "wall_time_s": {"training": round(learn_s, 1), "total": round(time.perf_counter() - t_start, 1)},
         "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
@@ -438,6 +463,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--aux-coef", type=float, default=1.0, help="weight of the supervised phase (0: none)")
     ap.add_argument("--value-warmup", type=int, default=2, help="rollouts that train only the value head")
     ap.add_argument("--torch-threads", type=int, default=1)
+    ap.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
+                    help="also keep the network every STEPS env steps and write the best one on dev + stress_dev "
+                         "(default 0: the last one)")
     for k, v in PPO_DEFAULTS.items():
         if k in ("gae_lambda", "ent_coef", "vf_coef", "max_grad_norm"):
             continue
@@ -449,7 +477,8 @@ def main(argv: list[str]) -> int:
     reward = {k: getattr(a, k) for k in RewardConfig.__dataclass_fields__}
     try:
         run(a.init, a.out, a.total_steps, a.minutes, a.n_envs, a.seed, a.data, reward, ppo, a.aux_coef,
-            a.value_warmup, torch_threads=a.torch_threads, command=["python", "-m", "train", *argv])
+            a.value_warmup, torch_threads=a.torch_threads, command=["python", "-m", "train", *argv],
+            checkpoint_every=a.checkpoint_every)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2

@@ -96,7 +96,7 @@ def tune_and_report(weights_arrays: dict, arch: dict, tune_fl: D.Flights, log=pr
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
         tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
-        log=print) -> str:
+        mixture: str = "standard", log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -105,6 +105,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--minutes must be a number in (0, 600], got {minutes!r}")
     if not (isinstance(data_scale, (int, float)) and 0 < data_scale <= 10):
         raise ValueError(f"--data-scale must be a number in (0, 10], got {data_scale!r}")
+    if mixture not in D.TRAINING_MIXTURES:
+        raise ValueError(f"--mixture must be one of {list(D.TRAINING_MIXTURES)}, got {mixture!r}")
     if not (isinstance(updates, int) and 1 <= updates <= 10_000_000):
         raise ValueError(f"--updates must be an integer in [1, 10000000], got {updates!r}")
     w_min = D.min_window_frames()
@@ -123,9 +125,14 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     def cached(name, make):
         return cached_flights(data, name, make, log)
 
-    log(f"[1/4] training flights (scale {data_scale})")
-    train_fl = cached("train" if data_scale == 1.0 else f"train_x{data_scale:g}",
-                      lambda: D.collect_training_flights(data_scale, log=log))
+    log(f"[1/4] training flights ({mixture} mixture, scale {data_scale})")
+    sfx = "" if data_scale == 1.0 else f"_x{data_scale:g}"
+    # the standard part is cached once for every mixture; the wide families beside it
+    train_fl = cached("train" + sfx, lambda: D.collect_training_flights(data_scale, log=log))
+    if mixture == "wide":
+        standard = {name for name, _g, _n in D.training_mixture(data_scale)}
+        train_fl = D.Flights.concat([train_fl, cached("train_wide_extra" + sfx, lambda: D.collect_training_flights(
+            data_scale, log=log, mixture="wide", skip=tuple(standard)))])
     t_data = time.perf_counter() - t_start
     log(f"  {len(train_fl)} flights ({int((train_fl.lane > 0).sum())} OMF, {int(train_fl.damaging.sum())} damaging) "
         f"in {t_data:.0f} s")
@@ -162,7 +169,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     rule, table, chosen = tune_and_report(weights_arrays, arch, tune_fl, log)
     card = {
         "name": os.path.basename(os.path.normpath(out)), "algo": algo, "teacher": teacher, "seed": seed,
-        "data": {"mixture": [{"family": n, "flights": k} for n, _g, k in D.training_mixture(data_scale)],
+        "data": {"mixture_name": mixture,
+                 "mixture": [{"family": n, "flights": k} for n, _g, k in D.training_mixture(data_scale, mixture)],
                  "flights": len(train_fl), "omf_flights": int((train_fl.lane > 0).sum()),
                  "damaging_flights": int(train_fl.damaging.sum()), "labelled_steps": int((labels >= 0).sum()),
                  "tuning_suites": ["dev", "stress_dev"], "tuning_scale": tune_scale,
@@ -186,6 +194,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--minutes", type=float, default=15.0, help="optimisation wall-clock budget (default 15)")
     ap.add_argument("--data", metavar="DIR", help="cache of recorded keep-flights (.npz), reused when present")
     ap.add_argument("--data-scale", type=float, default=1.0, help="scale of the training mixture (default 1)")
+    ap.add_argument("--mixture", default="standard", choices=D.TRAINING_MIXTURES,
+                    help="standard: the default generator and the stress families; wide: also the wide families "
+                         "past the stress design (docs/learned_monitors.md)")
     ap.add_argument("--dagger-rounds", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--window-frames", type=int, default=250, help="frames (2 ms) the network sees (default 250)")
@@ -197,7 +208,7 @@ def main(argv: list[str]) -> int:
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
             ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror,
-            updates=a.updates)
+            updates=a.updates, mixture=a.mixture)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2

@@ -25,6 +25,26 @@ last three are OMF flights only. Onsets fall uniformly in 10-60 % of the flight,
 short segments most of them land inside a manoeuvre. ``stress`` (1,700 flights: 1,078 healthy)
 is for reporting only; ``stress_dev`` (the same families, other seeds, half the size) is what
 decision rules may be tuned on.
+
+The *wide* families go past the stress design, to the generator's own checked limits where it has
+them, so that training data can cover corners that no suite here was designed around (a held-out
+evaluation may push further than ``stress`` does):
+
+=================  ==========================================================================
+family             what it pushes (beyond the stress family of the same stem)
+=================  ==========================================================================
+rate_limit_wide    segments of 0.2-0.8 s, doublets of 2-20 deg, sweeps to 15 Hz of up to 6 deg
+high_load_wide     hinge-moment limit at the full 23,200 in.lbf, gain up to 2500 in.lbf/deg,
+                   offsets +-10,000 in.lbf, gusts of up to +-16,000 in.lbf lasting 0.05-1.5 s
+noise_wide         tolerances 4x and sensor noise 5x the defaults, LVDT and pressure quanta 2x
+extreme_wide       all three of the above at once
+extreme_omf        the ``extreme`` family with 80 % OMF flights (damaging OMFs in the worst corner)
+spring_wide        spring ruptures during the manoeuvres of ``extreme_wide``
+=================  ==========================================================================
+
+``train.detector.training_mixture("wide")`` flies them (seeds ``train/<family>/i``); the held-out
+suite ``wide`` (seeds ``wide/<family>/i``, half the training count of each family: 750 flights, 470
+healthy) measures a monitor there. No suite of wide families may be tuned on.
 """
 from __future__ import annotations
 
@@ -58,12 +78,34 @@ STRESS_FAMILIES: dict[str, tuple[dict, float, int]] = {
                                                 "sine_sweep": 0.3}}, 0.0, 100),
 }
 
+_NOISE_X5 = SensorNoise(lvdt_noise_in=5.0e-4, lvdt_quantum_in=8.0 / 2 ** 14, pressure_noise_psi=7.5,
+                        pressure_quantum_psi=10000.0 / 2 ** 12, current_noise_ma=0.025)
+_RATE_LIMIT_WIDE = {**_RATE_LIMIT, "segment_duration_range_s": (0.2, 0.8), "doublet_amplitude_range_deg": (2.0, 20.0),
+                    "sweep_frequency_range_hz": (0.2, 15.0), "sweep_amplitude_range_deg": (0.5, 6.0),
+                    "manoeuvre_weights": {"hold": 0.2, "step": 2.0, "ramp": 1.0, "doublet": 2.0, "sine_sweep": 2.0}}
+_HIGH_LOAD_WIDE = dict(hm_limit_inlbf=23200.0, hm_gain_range_inlbf_per_deg=(0.0, 2500.0),
+                       hm_offset_range_inlbf=(-10000.0, 10000.0), gust_probability=1.0,
+                       gust_amplitude_max_inlbf=16000.0, gust_duration_range_s=(0.05, 1.5))
+_NOISE_WIDE = dict(tolerance_scale=4.0, noise=_NOISE_X5)
+
+# family -> (generator settings, share of healthy flights, flights in a training mixture)
+WIDE_FAMILIES: dict[str, tuple[dict, float, int]] = {
+    "rate_limit_wide": (_RATE_LIMIT_WIDE, 0.75, 300),
+    "high_load_wide": (_HIGH_LOAD_WIDE, 0.75, 300),
+    "noise_wide": (_NOISE_WIDE, 0.75, 300),
+    "extreme_wide": ({**_RATE_LIMIT_WIDE, **_HIGH_LOAD_WIDE, **_NOISE_WIDE}, 0.75, 300),
+    "extreme_omf": ({**_RATE_LIMIT, **_HIGH_LOAD, **_TOL_NOISE}, 0.2, 200),
+    "spring_wide": ({**_RATE_LIMIT_WIDE, **_HIGH_LOAD_WIDE, **_NOISE_WIDE, "omf_kind_weights": {"spring_rupture": 1.0},
+                     "amplitude_ranges": {}}, 0.0, 100),
+}
+
 
 def family_generator(family: str, **overrides) -> ScenarioGenerator:
-    """The ScenarioGenerator of a stress family (``overrides`` replace its settings)."""
-    if family not in STRESS_FAMILIES:
-        raise ValueError(f"unknown stress family {family!r}; allowed: {list(STRESS_FAMILIES)}")
-    settings, healthy, _n = STRESS_FAMILIES[family]
+    """The ScenarioGenerator of a stress or wide family (``overrides`` replace its settings)."""
+    table = STRESS_FAMILIES if family in STRESS_FAMILIES else WIDE_FAMILIES
+    if family not in table:
+        raise ValueError(f"unknown stress family {family!r}; allowed: {list(STRESS_FAMILIES) + list(WIDE_FAMILIES)}")
+    settings, healthy, _n = table[family]
     return ScenarioGenerator(**{"healthy_fraction": healthy, **settings, **overrides})
 
 
@@ -73,6 +115,15 @@ def stress_scenarios(name: str = "stress", scale: float = 1.0) -> list[Scenario]
     out = []
     for family, (_s, _h, n) in STRESS_FAMILIES.items():
         out.extend(family_generator(family).suite(f"{name}/{family}", int(round(scale * n))))
+    return out
+
+
+def wide_scenarios(name: str = "wide") -> list[Scenario]:
+    """The held-out ``wide`` suite: every wide family's flights, family after family, half as many
+    as the training mixture flies of it, seeds ``"{name}/{family}/i"``."""
+    out = []
+    for family, (_s, _h, n) in WIDE_FAMILIES.items():
+        out.extend(family_generator(family).suite(f"{name}/{family}", n // 2))
     return out
 
 

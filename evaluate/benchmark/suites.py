@@ -7,9 +7,9 @@ import hashlib
 from hydro_env.checks import integer as _check_int
 from hydro_env.scenarios import Scenario, ScenarioGenerator
 
-from .stress import stress_scenarios
+from .stress import stress_scenarios, wide_scenarios
 
-SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep")
+SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep", "wide")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
 MAX_SUITE_SCENARIOS = 1_000_000
 
@@ -18,15 +18,19 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     """The fixed scenario list of a suite: smoke (12 short flights, CI), dev (public, 200), test
     (held-out seeds of the same generator, 200), large (1,000 more held-out seeds of it), stress_dev
     / stress (the envelope families of evaluate/benchmark/stress.py, 850 / 1,700 flights; tune on stress_dev
-    only), sweep (frequency x amplitude grid per OMF type). ``n`` (None: the suite's size) takes the
-    first ``n`` of any suite but the sweep."""
+    only), sweep (frequency x amplitude grid per OMF type), wide (the wide families past the stress
+    design, 750 flights, held out). ``n`` (None: the suite's size) takes the first ``n`` of any suite
+    but the sweep."""
     if n is not None:
         if name == "sweep":
-            raise ValueError("n (--n) applies to the smoke, dev, test, large and stress suites; the sweep suite is "
+            raise ValueError("n (--n) applies to the smoke, dev, test, large, stress and wide suites; the sweep suite is "
                              "a fixed grid")
         n = _check_int("n (--n, number of scenarios)", n, 1, MAX_SUITE_SCENARIOS)
     if name in ("stress", "stress_dev"):
         out = stress_scenarios(name, 1.0 if name == "stress" else 0.5)
+        return out[:n] if n else out
+    if name == "wide":
+        out = wide_scenarios()
         return out[:n] if n else out
     if name == "large":
         return ScenarioGenerator().suite("large", n or 1000)
