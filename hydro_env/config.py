@@ -25,7 +25,7 @@ from typing import Any
 from .checks import integer, known_keys, number
 from .fatigue import FLIGHT_TIME_S
 from .params import PARAMETER_SETS
-from .scenarios import ScenarioGenerator
+from .scenarios import ScenarioGenerator, ScenarioMixture
 
 MAX_FRAMES = 5000  # decision period and observation window: at most 10 s of 2 ms computer frames
 
@@ -53,7 +53,7 @@ class EnvConfig:
     window_frames: int = 10
     exposure_s: float = 10.0
     parameter_set_name: str = "calibrated_nominal"
-    scenario_generator: ScenarioGenerator = field(default_factory=ScenarioGenerator)
+    scenario_generator: ScenarioGenerator | ScenarioMixture = field(default_factory=ScenarioGenerator)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self):
@@ -65,7 +65,11 @@ class EnvConfig:
         name = self.parameter_set_name
         if not isinstance(name, str) or name not in PARAMETER_SETS:
             raise ValueError(f"parameter_set_name: unknown parameter set {name!r}; allowed: {sorted(PARAMETER_SETS)}")
-        put(self, "scenario_generator", _dataclass_of(ScenarioGenerator, "scenario_generator", self.scenario_generator))
+        sg = self.scenario_generator
+        if isinstance(sg, ScenarioMixture) or (isinstance(sg, Mapping) and "generators" in sg):
+            put(self, "scenario_generator", _dataclass_of(ScenarioMixture, "scenario_generator", sg))
+        else:
+            put(self, "scenario_generator", _dataclass_of(ScenarioGenerator, "scenario_generator", sg))
         put(self, "reward", _dataclass_of(RewardConfig, "reward", self.reward))
 
     def replace(self, **changes) -> "EnvConfig":
@@ -114,4 +118,6 @@ def _dataclass_of(cls, name: str, value):
         known_keys(name, value, [f.name for f in dataclasses.fields(cls)])
         return cls(**value)
     public = f"{cls.__module__.rsplit('.', 1)[0] if cls is ScenarioGenerator else cls.__module__}.{cls.__name__}"
+    if cls is ScenarioGenerator:
+        public += " or ScenarioMixture,"
     raise ValueError(f"{name} must be a {public} or a mapping of its fields, got {type(value).__name__}")

@@ -154,7 +154,7 @@ class ElevatorOMFEnv(gym.Env):
     | ``window_frames`` | 10 | 1 .. 5000 | frames in the observation |
     | ``exposure_s`` | 10.0 | (0, 3600] | exposure window (s) the flight budget is pro-rated to |
     | ``parameter_set_name`` | ``"calibrated_nominal"`` | ``hydro_env.params.PARAMETER_SETS`` | base plant parameters |
-    | ``scenario_generator`` | ``ScenarioGenerator()`` | its fields | the scenario distribution (or a mapping of its fields) |
+    | ``scenario_generator`` | ``ScenarioGenerator()`` | its fields | the scenario distribution: a ``ScenarioGenerator``, a ``ScenarioMixture`` of several, or a mapping of its fields |
     | ``reward`` | ``RewardConfig()`` | its fields, each >= 0 | reward weights (or a mapping of them) |
 
     A bad value raises a ValueError naming the setting and its allowed range before anything is

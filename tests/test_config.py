@@ -33,7 +33,8 @@ BAD = [
     ("exposure_s", float("inf"), r"exposure_s must be a finite number in \(0.0, 3600.0\]"),
     ("exposure_s", "10", r"exposure_s must be a finite number in \(0.0, 3600.0\]"),
     ("parameter_set_name", "nope", r"parameter_set_name: unknown parameter set 'nope'; allowed: \['calibrated_force"),
-    ("scenario_generator", 3, r"scenario_generator must be a hydro_env.scenarios.ScenarioGenerator or a mapping"),
+    ("scenario_generator", 3, r"scenario_generator must be a hydro_env.scenarios.ScenarioGenerator or ScenarioMixture, "
+                              r"or a mapping"),
     ("scenario_generator", {"duration": 1.0}, r"scenario_generator: unknown field 'duration'; allowed fields"),
     ("reward", {"damage_weight": -1.0}, r"reward.damage_weight = -1.0 is outside the allowed range \[0.0, inf\]"),
     ("reward", {"damage": 1.0}, r"reward: unknown field 'damage'; allowed fields: \['damage_weight'"),

@@ -145,6 +145,16 @@ def test_bad_input_is_refused_before_any_work(tmp_path, capsys):
     assert "--init" in capsys.readouterr().err
 
 
+def test_wide_scenarios_are_the_wide_training_mixture():
+    """--scenarios wide flies the wide training mixture's families, weighted by their flights there."""
+    from train import detector as D
+    m = FT.scenario_distribution("wide")
+    mix = D.training_mixture(1.0, "wide")
+    assert m.names == tuple(f for f, _g, _n in mix) and m.weights == tuple(float(n) for _f, _g, n in mix)
+    assert m.generators[m.names.index("extreme_wide")] == mix[m.names.index("extreme_wide")][1]
+    assert FT.scenario_distribution("default") == D.ScenarioGenerator()
+
+
 def test_fine_tuning_is_deterministic_with_a_seed():
     def once():
         m, _w, _a, _c = FT.build_model(INIT, n_envs=2, seed=5, ppo={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
@@ -161,8 +171,9 @@ def test_checkpoints_are_kept_and_the_best_on_the_tuning_flights_is_written(tmp_
     """With --checkpoint-every the card lists every kept network with its rule's tuning row, and the
     folder holds the one train.detector.select_checkpoint picks (its weights and its rule)."""
     from train import detector as D
-    out = _tiny(str(tmp_path / "ftc"), tiny_data, value_warmup=0, checkpoint_every=64)
+    out = _tiny(str(tmp_path / "ftc"), tiny_data, value_warmup=0, checkpoint_every=64, scenarios="wide")
     card = json.load(open(os.path.join(out, "detector.json")))
+    assert card["training"]["env"]["scenarios"] == "wide"
     rows = card["training"]["checkpoints"]
     assert [r["steps"] for r in rows] == [64, 128]
     best = rows[D.select_checkpoint(rows)]
@@ -173,4 +184,6 @@ def test_checkpoints_are_kept_and_the_best_on_the_tuning_flights_is_written(tmp_
         assert card["rule_on_tuning_suites"][k] == best[k], k
     with pytest.raises(ValueError, match="--checkpoint-every"):
         FT.run(INIT, str(tmp_path / "o"), checkpoint_every=-1)
+    with pytest.raises(ValueError, match=r"--scenarios must be one of \['default', 'standard', 'wide'\]"):
+        FT.run(INIT, str(tmp_path / "o"), scenarios="everything")
     assert not os.path.exists(tmp_path / "o")

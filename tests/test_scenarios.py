@@ -446,3 +446,40 @@ def test_a_sampled_scenario_runs_through_simulate(kind):
     before, after = t < s.omf.onset_s - 1e-9, t > s.omf.onset_s + 0.01
     assert np.array_equal(res.table[before], healthy.table[before])
     assert not np.allclose(res[f"servo_current_ma_{lane}"][after], healthy[f"servo_current_ma_{lane}"][after])
+
+
+def test_scenario_mixture_draws_each_component_by_weight_and_round_trips():
+    """A ScenarioMixture picks a component per seed (by weight, on a stream of its own) and returns that
+    component's scenario of the same seed; it is deterministic, round-trips through EnvConfig's JSON, an
+    env built on it flies scenarios of every component, and bad input names the field."""
+    from hydro_env.config import EnvConfig
+    from hydro_env.scenarios import ScenarioMixture
+    from hydro_env.vector_env import ElevatorOMFVectorEnv
+    a, b = ScenarioGenerator(), ScenarioGenerator(tolerance_scale=4.0, healthy_fraction=0.0)
+    m = ScenarioMixture((a, b), (3.0, 1.0), ("default", "tolerance"))
+    picks = [m.component(s) for s in range(4000)]
+    assert abs(np.mean(picks) - 0.25) < 0.03  # weight 1 of 4
+    for s in range(20):
+        assert m.sample(s) == (a, b)[m.component(s)].sample(s) == m.sample(s)
+    assert [sc.seed for sc in m.suite("x", 5)] == [sc.seed for sc in a.suite("x", 5)]
+    assert ScenarioMixture((a,), (1.0,)).sample(3) == a.sample(3)
+    assert ScenarioMixture((a, b), (0.0, 1.0)).component(11) == 1
+    cfg = EnvConfig(scenario_generator=m)
+    assert EnvConfig.from_json(cfg.to_json()) == cfg
+    assert EnvConfig.from_dict(cfg.to_dict()).scenario_generator.names == ("default", "tolerance")
+    env = ElevatorOMFVectorEnv(num_envs=16, config=cfg)
+    env.reset(seed=0)
+    seeds = [int(np.random.default_rng(i).integers(0, 2 ** 31 - 1)) for i in range(16)]  # reset(seed=0)'s draws
+    assert [sc.fingerprint() for sc in env.batch.scenarios] == [m.sample(s).fingerprint() for s in seeds]
+    assert {m.component(s) for s in seeds} == {0, 1}  # both components flown
+    env.close()
+    with pytest.raises(ValueError, match=r"ScenarioMixture.weights must be 2 numbers"):
+        ScenarioMixture((a, b), (1.0,))
+    with pytest.raises(ValueError, match=r"ScenarioMixture.weights must not all be zero"):
+        ScenarioMixture((a, b), (0.0, 0.0))
+    with pytest.raises(ValueError, match=r"ScenarioMixture.generators\[1\]"):
+        ScenarioMixture((a, 3), (1.0, 1.0))
+    with pytest.raises(ValueError, match=r"ScenarioMixture.generators\[0\].*unknown field 'nope'"):
+        ScenarioMixture(({"nope": 1},), (1.0,))
+    with pytest.raises(ValueError, match=r"ScenarioMixture.names"):
+        ScenarioMixture((a, b), (1.0, 1.0), ("one",))

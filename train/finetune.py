@@ -333,10 +333,28 @@ def _check(name, v, lo, hi, kind=float):
     return integer(name, v, lo, hi) if kind is int else number(name, v, lo, hi)
 
 
+FINETUNE_SCENARIOS = ("default", *D.TRAINING_MIXTURES)
+
+
+def scenario_distribution(name: str):
+    """The scenarios fine-tuning flies: ``default`` the default generator (the dev/test
+    distribution), or a training mixture of ``train.detector.training_mixture`` as one
+    :class:`hydro_env.scenarios.ScenarioMixture`, each family weighted by its flights there."""
+    from hydro_env.scenarios import ScenarioGenerator, ScenarioMixture
+    if name not in FINETUNE_SCENARIOS:
+        raise ValueError(f"--scenarios must be one of {list(FINETUNE_SCENARIOS)}, got {name!r}")
+    if name == "default":
+        return ScenarioGenerator()
+    mix = D.training_mixture(1.0, name)
+    return ScenarioMixture(tuple(g for _f, g, _n in mix), tuple(float(n) for _f, _g, n in mix),
+                           tuple(f for f, _g, _n in mix))
+
+
 def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig | None = None,
-                ppo: dict | None = None, aux_coef: float = 1.0, value_warmup: int = 2, env_threads: int | None = None):
+                ppo: dict | None = None, aux_coef: float = 1.0, value_warmup: int = 2, env_threads: int | None = None,
+                scenarios: str = "default"):
     """(model, weights, arch, card): the PPO model whose policy is the ``init`` detector, on the
-    batched env with the detector's window."""
+    batched env with the detector's window, flying ``scenarios`` (:func:`scenario_distribution`)."""
     import torch
     from hydro_env.sb3 import SB3VecEnv
     weights, arch, card = load_detector(init)
@@ -347,7 +365,8 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
         import numba
         numba.set_num_threads(env_threads)
     venv = SB3VecEnv(num_envs=n_envs, seed=seed, window_frames=int(arch["window_frames"]),
-                     decision_frames=D.DECISION_FRAMES, reward=reward or RewardConfig())
+                     decision_frames=D.DECISION_FRAMES, reward=reward or RewardConfig(),
+                     scenario_generator=scenario_distribution(scenarios))
     kw = {**PPO_DEFAULTS, **(ppo or {})}
     model = FinetunePPO(DetectorPolicy, venv, seed=seed, device="cpu", verbose=0,
                         policy_kwargs={"arch": arch}, aux_coef=aux_coef, value_warmup=value_warmup, **kw)
@@ -358,7 +377,7 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
 def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.0, n_envs: int = 16, seed: int = 0,
         data: str | None = None, reward: dict | None = None, ppo: dict | None = None, aux_coef: float = 1.0,
         value_warmup: int = 2, tune_scale: float = 1.0, torch_threads: int = 1, command: list[str] | None = None,
-        checkpoint_every: int = 0, log=print) -> str:
+        checkpoint_every: int = 0, scenarios: str = "default", log=print) -> str:
     """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``.
 
     With ``checkpoint_every`` > 0 the network is also kept every that many environment steps; each
@@ -375,6 +394,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     tune_scale = _check("tune_scale", tune_scale, 1e-3, 1.0)
     torch_threads = _check("--torch-threads", torch_threads, 1, 64, int)
     checkpoint_every = _check("--checkpoint-every", checkpoint_every, 0, 10**9, int)
+    scenario_distribution(scenarios)
     ppo = {**PPO_DEFAULTS, **(ppo or {})}
     unknown = sorted(set(ppo) - set(PPO_DEFAULTS))
     if unknown:
@@ -403,7 +423,8 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
 
     from .supervised import tune_and_report, tuning_flights
     log(f"[1/3] PPO from {init}: n_envs {n_envs}, up to {total_steps} steps or {minutes:g} min")
-    model, w0, arch, card0 = build_model(init, n_envs, seed, reward_cfg, ppo, aux_coef, value_warmup)
+    model, w0, arch, card0 = build_model(init, n_envs, seed, reward_cfg, ppo, aux_coef, value_warmup,
+                                         scenarios=scenarios)
     _F, StepLabels = _ppo_class()
     cb = StepLabels(time.perf_counter() + 60.0 * minutes, log, checkpoint_every)
     t_learn = time.perf_counter()
@@ -438,7 +459,8 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
                      "value_warmup": value_warmup, "total_steps_asked": total_steps, "minutes": minutes,
                      "steps": steps, "updates": model.rollouts, "steps_per_s": round(steps / max(learn_s, 1e-9), 1),
                      "checkpoint_every": checkpoint_every, "kept_steps": kept_steps, "checkpoints": checkpoint_rows,
-                     "env": {"window_frames": int(arch["window_frames"]), "decision_frames": D.DECISION_FRAMES}},
+                     "env": {"window_frames": int(arch["window_frames"]), "decision_frames": D.DECISION_FRAMES,
+                             "scenarios": scenarios}},
         "wall_time_s": {"training": round(learn_s, 1), "total": round(time.perf_counter() - t_start, 1)},
         "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
     }
@@ -463,6 +485,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--aux-coef", type=float, default=1.0, help="weight of the supervised phase (0: none)")
     ap.add_argument("--value-warmup", type=int, default=2, help="rollouts that train only the value head")
     ap.add_argument("--torch-threads", type=int, default=1)
+    ap.add_argument("--scenarios", default="default", choices=FINETUNE_SCENARIOS,
+                    help="what the PPO env flies: default (the default generator) or a training mixture "
+                         "(standard, wide: the families of python -m train --algo supervised --mixture)")
     ap.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
                     help="also keep the network every STEPS env steps and write the best one on dev + stress_dev "
                          "(default 0: the last one)")
@@ -478,7 +503,7 @@ def main(argv: list[str]) -> int:
     try:
         run(a.init, a.out, a.total_steps, a.minutes, a.n_envs, a.seed, a.data, reward, ppo, a.aux_coef,
             a.value_warmup, torch_threads=a.torch_threads, command=["python", "-m", "train", *argv],
-            checkpoint_every=a.checkpoint_every)
+            checkpoint_every=a.checkpoint_every, scenarios=a.scenarios)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2

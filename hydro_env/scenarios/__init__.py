@@ -23,7 +23,7 @@ True
 """
 from __future__ import annotations
 
-from .generator import MAX_TOLERANCE_SCALE, ScenarioGenerator
+from .generator import MAX_TOLERANCE_SCALE, ScenarioGenerator, ScenarioMixture
 from .omf import MAX_OMF_AMPLITUDE, MAX_OMF_FREQUENCY_HZ, OMF, OMF_KINDS, WAVEFORMS
 from .scenario import TOLERANCE_DELTAS, TOLERANCE_NAMES, Scenario, as_scenario
 from .segments import (COMMAND_MAX_DEG, COMMAND_MIN_DEG, DEFAULT_HM_LIMIT_INLBF, FRAME_PERIOD_S, MAX_HINGE_MOMENT_INLBF,
@@ -31,7 +31,7 @@ from .segments import (COMMAND_MAX_DEG, COMMAND_MIN_DEG, DEFAULT_HM_LIMIT_INLBF,
                        HingeMoment, Segment, SensorNoise)
 
 __all__ = [
-    "Scenario", "ScenarioGenerator", "as_scenario", "Segment", "HingeMoment", "SensorNoise", "OMF", "FrozenDict",
+    "Scenario", "ScenarioGenerator", "ScenarioMixture", "as_scenario", "Segment", "HingeMoment", "SensorNoise", "OMF", "FrozenDict",
     "OMF_KINDS", "WAVEFORMS", "MAX_OMF_FREQUENCY_HZ", "MAX_OMF_AMPLITUDE", "TOLERANCE_DELTAS", "TOLERANCE_NAMES",
     "MAX_TOLERANCE_SCALE", "COMMAND_MIN_DEG", "COMMAND_MAX_DEG", "RATE_LIMIT_DEG_S", "FRAME_PERIOD_S",
     "MAX_HINGE_MOMENT_INLBF", "DEFAULT_HM_LIMIT_INLBF", "MAX_SWEEP_FREQUENCY_HZ", "SEGMENT_KINDS", "SEGMENT_FIELDS",

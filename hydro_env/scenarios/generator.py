@@ -76,6 +76,20 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
 _STREAM_HEALTH, _STREAM_COMMAND, _STREAM_HM, _STREAM_TOL, _STREAM_OMF = range(5)
 
 
+def suite_seeds(name_or_seeds: str | Iterable[int], n: int | None = None) -> list[int]:
+    """The seeds of a suite: ``n`` seeds derived from a name (sha256 of "name/i", 32 bits), or the list given."""
+    if isinstance(name_or_seeds, str):
+        if n is None:
+            raise ValueError("suite: n (the number of scenarios, an integer >= 0) is needed with a name")
+        n = _integer("n", n, 0, 10 ** 9)
+        return [int.from_bytes(hashlib.sha256(f"{name_or_seeds}/{i}".encode()).digest()[:4], "big")
+                for i in range(n)]
+    seeds = list(name_or_seeds)
+    if n is not None and n != len(seeds):
+        raise ValueError(f"suite: n = {n} but {len(seeds)} seeds were given")
+    return seeds
+
+
 @dataclass(frozen=True)
 class ScenarioGenerator:
     """Generator settings; :meth:`sample` draws a Scenario from a seed.
@@ -215,17 +229,7 @@ class ScenarioGenerator:
     def suite(self, name_or_seeds: str | Iterable[int], n: int | None = None) -> list[Scenario]:
         """Scenarios for a list of seeds, or for ``n`` seeds derived from a name (sha256 of
         "name/i", 32 bits): ``suite("test", 100)`` is the same fixed suite everywhere."""
-        if isinstance(name_or_seeds, str):
-            if n is None:
-                raise ValueError("suite: n (the number of scenarios, an integer >= 0) is needed with a name")
-            n = _integer("n", n, 0, 10 ** 9)
-            seeds = [int.from_bytes(hashlib.sha256(f"{name_or_seeds}/{i}".encode()).digest()[:4], "big")
-                     for i in range(n)]
-        else:
-            seeds = list(name_or_seeds)
-            if n is not None and n != len(seeds):
-                raise ValueError(f"suite: n = {n} but {len(seeds)} seeds were given")
-        return [self.sample(s) for s in seeds]
+        return [self.sample(s) for s in suite_seeds(name_or_seeds, n)]
 
     def _sample_command(self, rng: np.random.Generator) -> tuple[Segment, ...]:
         segs, t, level = [], 0.0, 0.0
@@ -318,3 +322,74 @@ class ScenarioGenerator:
             amp = min(hi, max(lo, amp))
             freq = min(self.frequency_range_hz[1], max(self.frequency_range_hz[0], freq))
         return OMF(kind, lane, min(onset, self.duration_s), freq, amp, waveform, phase)
+
+
+_STREAM_MIXTURE = 5
+
+
+@dataclass(frozen=True)
+class ScenarioMixture:
+    """Several scenario distributions as one: :meth:`sample` picks a component from the seed (a
+    stream of its own, by weight) and draws the component's scenario of that seed. An env takes it
+    wherever it takes a :class:`ScenarioGenerator` (``EnvConfig.scenario_generator``), e.g. to train
+    over the whole envelope at once. ``generators`` may be given as mappings of their fields (JSON).
+
+    >>> m = ScenarioMixture((ScenarioGenerator(), ScenarioGenerator(tolerance_scale=4.0)), (3.0, 1.0),
+    ...                     ("default", "tolerance"))
+    >>> m.sample(7) == m.sample(7)
+    True
+    """
+
+    generators: tuple[ScenarioGenerator, ...]
+    weights: tuple[float, ...]
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        n = "ScenarioMixture."
+        gens = self.generators
+        if isinstance(gens, (str, bytes, Mapping)) or not isinstance(gens, Sequence) or not gens:
+            raise ValueError(f"{n}generators must be a non-empty sequence of ScenarioGenerator (or mappings of "
+                             f"their fields), got {gens!r}")
+        out = []
+        for i, g in enumerate(gens):
+            if isinstance(g, Mapping):
+                _check_keys(f"{n}generators[{i}]", g, [f.name for f in dataclasses.fields(ScenarioGenerator)])
+                g = ScenarioGenerator(**g)
+            if not isinstance(g, ScenarioGenerator):
+                raise ValueError(f"{n}generators[{i}] must be a ScenarioGenerator or a mapping of its fields, "
+                                 f"got {type(g).__name__}")
+            out.append(g)
+        _set(self, "generators", tuple(out))
+        w = self.weights
+        if isinstance(w, (str, bytes)) or not isinstance(w, Sequence) or len(w) != len(out):
+            raise ValueError(f"{n}weights must be {len(out)} numbers >= 0 (one per generator), got {w!r}")
+        w = tuple(_number(f"{n}weights[{i}]", x, 0.0) for i, x in enumerate(w))
+        if not sum(w) > 0:
+            raise ValueError(f"{n}weights must not all be zero")
+        _set(self, "weights", w)
+        names = tuple(self.names)
+        if names and (len(names) != len(out) or not all(isinstance(s, str) and s for s in names)):
+            raise ValueError(f"{n}names must be empty or {len(out)} non-empty strings, got {self.names!r}")
+        _set(self, "names", names)
+
+    def __hash__(self):
+        return hash(json.dumps(dataclasses.asdict(self), sort_keys=True, default=str))
+
+    def component(self, seed: int) -> int:
+        """The index of the component that draws ``seed``'s scenario."""
+        seed = _integer("seed", seed, 0, 2 ** 63 - 1)
+        u = np.random.default_rng([seed, _STREAM_MIXTURE]).random() * math.fsum(self.weights)
+        acc = 0.0
+        for i, w in enumerate(self.weights):
+            acc += w
+            if u < acc and w > 0:
+                return i
+        return max(i for i, w in enumerate(self.weights) if w > 0)
+
+    def sample(self, seed: int) -> Scenario:
+        """The scenario of ``seed``: the chosen component's scenario of the same seed."""
+        return self.generators[self.component(seed)].sample(seed)
+
+    def suite(self, name_or_seeds: str | Iterable[int], n: int | None = None) -> list[Scenario]:
+        """As :meth:`ScenarioGenerator.suite`, each seed drawn by its component."""
+        return [self.sample(s) for s in suite_seeds(name_or_seeds, n)]
