@@ -145,6 +145,24 @@ def test_bad_input_is_refused_before_any_work(tmp_path, capsys):
     assert "--init" in capsys.readouterr().err
 
 
+def test_temperature_sharpens_the_rollout_policy_only(stream):
+    """At temperature T the rollout policy is p^(1/T) / sum p^(1/T) of the detector's probabilities p
+    (which stay the detector's, as exported); a latched observation still keeps."""
+    m, _w, _a, _c = FT.build_model(INIT, n_envs=2, seed=0, ppo={"n_steps": 32, "batch_size": 64}, temperature=0.5)
+    try:
+        p = m.policy.detector_probabilities(stream)
+        q = p ** 2 / (p ** 2).sum(axis=1, keepdims=True)
+        live = ~m.policy.mlp_extractor.latched(torch.as_tensor(stream)).numpy()
+        assert live.sum() > 100
+        np.testing.assert_allclose(_probs(m, stream)[live], q[live], rtol=1e-4, atol=1e-6)
+        assert np.all(_probs(m, stream)[~live][:, 0] > 0.999)
+    finally:
+        m.get_env().close()
+    with pytest.raises(ValueError, match=r"--temperature = 0.0 is outside the allowed range \[0.05, 5.0\]"):
+        FT.run(INIT, "unused_out", temperature=0.0)
+    assert not os.path.exists("unused_out")
+
+
 def test_wide_scenarios_are_the_wide_training_mixture():
     """--scenarios wide flies the wide training mixture's families, weighted by their flights there."""
     from train import detector as D

@@ -99,7 +99,7 @@ def _modules():
         """The ``mlp_extractor``: latent_pi the (masked) log-probabilities of the symmetrised detector,
         latent_vf a value latent on the detector's detached, lane-invariant hidden layer."""
 
-        def __init__(self, arch: dict, value_hidden: int = 64):
+        def __init__(self, arch: dict, value_hidden: int = 64, temperature: float = 1.0):
             super().__init__()
             self.window = int(arch["window_frames"])
             self.net, _ = D.build_network(self.window, tuple(arch["channels"]), tuple(arch["strides"]),
@@ -110,6 +110,7 @@ def _modules():
             self.register_buffer("keep_only", torch.tensor([0.0, -1e4, -1e4]), persistent=False)
             self.value = nn.Sequential(nn.Linear(int(arch["hidden"]) + 1, value_hidden), nn.Tanh())
             self.latent_dim_pi, self.latent_dim_vf = 3, value_hidden
+            self.temperature = float(temperature)
 
         def detector(self, obs):
             """(log-probabilities (B, 3) of the symmetrised detector, lane-invariant hidden (B, H))."""
@@ -131,7 +132,9 @@ def _modules():
         def _both(self, obs):
             lp, h = self.detector(obs)
             done = self.latched(obs)
-            pi = torch.where(done[:, None], self.keep_only.expand_as(lp), lp)
+            # the rollout policy is softmax(log p / temperature): below 1 it samples a passivation the
+            # detector gives little probability far less often, closer to the deployed threshold rule
+            pi = torch.where(done[:, None], self.keep_only.expand_as(lp), lp / self.temperature)
             vf = self.value(torch.cat([h.detach(), done[:, None].to(h.dtype)], dim=1))
             return pi, vf
 
@@ -149,13 +152,13 @@ def _modules():
         detector's architecture; ``value_hidden``)."""
 
         def __init__(self, observation_space, action_space, lr_schedule, arch: dict | None = None,
-                     value_hidden: int = 64, **kwargs):
-            self.arch, self.value_hidden = dict(arch), int(value_hidden)
+                     value_hidden: int = 64, temperature: float = 1.0, **kwargs):
+            self.arch, self.value_hidden, self.temperature = dict(arch), int(value_hidden), float(temperature)
             kwargs.setdefault("ortho_init", False)  # the detector's weights are loaded, not initialised
             super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
         def _build_mlp_extractor(self) -> None:
-            self.mlp_extractor = DetectorExtractor(self.arch, self.value_hidden)
+            self.mlp_extractor = DetectorExtractor(self.arch, self.value_hidden, self.temperature)
 
         def _build(self, lr_schedule) -> None:
             super()._build(lr_schedule)
@@ -164,7 +167,7 @@ def _modules():
 
         def _get_constructor_parameters(self) -> dict:
             data = super()._get_constructor_parameters()
-            data.update(arch=self.arch, value_hidden=self.value_hidden)
+            data.update(arch=self.arch, value_hidden=self.value_hidden, temperature=self.temperature)
             return data
 
         @property
@@ -352,7 +355,7 @@ def scenario_distribution(name: str):
 
 def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig | None = None,
                 ppo: dict | None = None, aux_coef: float = 1.0, value_warmup: int = 2, env_threads: int | None = None,
-                scenarios: str = "default"):
+                scenarios: str = "default", temperature: float = 1.0):
     """(model, weights, arch, card): the PPO model whose policy is the ``init`` detector, on the
     batched env with the detector's window, flying ``scenarios`` (:func:`scenario_distribution`)."""
     import torch
@@ -369,7 +372,8 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
                      scenario_generator=scenario_distribution(scenarios))
     kw = {**PPO_DEFAULTS, **(ppo or {})}
     model = FinetunePPO(DetectorPolicy, venv, seed=seed, device="cpu", verbose=0,
-                        policy_kwargs={"arch": arch}, aux_coef=aux_coef, value_warmup=value_warmup, **kw)
+                        policy_kwargs={"arch": arch, "temperature": temperature}, aux_coef=aux_coef,
+                        value_warmup=value_warmup, **kw)
     model.policy.load_detector(weights)
     return model, weights, arch, card
 
@@ -377,7 +381,7 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
 def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.0, n_envs: int = 16, seed: int = 0,
         data: str | None = None, reward: dict | None = None, ppo: dict | None = None, aux_coef: float = 1.0,
         value_warmup: int = 2, tune_scale: float = 1.0, torch_threads: int = 1, command: list[str] | None = None,
-        checkpoint_every: int = 0, scenarios: str = "default", log=print) -> str:
+        checkpoint_every: int = 0, scenarios: str = "default", temperature: float = 1.0, log=print) -> str:
     """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``.
 
     With ``checkpoint_every`` > 0 the network is also kept every that many environment steps; each
@@ -395,6 +399,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     torch_threads = _check("--torch-threads", torch_threads, 1, 64, int)
     checkpoint_every = _check("--checkpoint-every", checkpoint_every, 0, 10**9, int)
     scenario_distribution(scenarios)
+    temperature = _check("--temperature", temperature, 0.05, 5.0)
     ppo = {**PPO_DEFAULTS, **(ppo or {})}
     unknown = sorted(set(ppo) - set(PPO_DEFAULTS))
     if unknown:
@@ -424,7 +429,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     from .supervised import tune_and_report, tuning_flights
     log(f"[1/3] PPO from {init}: n_envs {n_envs}, up to {total_steps} steps or {minutes:g} min")
     model, w0, arch, card0 = build_model(init, n_envs, seed, reward_cfg, ppo, aux_coef, value_warmup,
-                                         scenarios=scenarios)
+                                         scenarios=scenarios, temperature=temperature)
     _F, StepLabels = _ppo_class()
     cb = StepLabels(time.perf_counter() + 60.0 * minutes, log, checkpoint_every)
     t_learn = time.perf_counter()
@@ -456,7 +461,8 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
                  "decision_rule": card0.get("decision_rule")},
         "data": {"tuning_suites": ["dev", "stress_dev"], "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
         "training": {"ppo": ppo, "n_envs": n_envs, "reward": vars(reward_cfg), "aux_coef": aux_coef,
-                     "value_warmup": value_warmup, "total_steps_asked": total_steps, "minutes": minutes,
+                     "value_warmup": value_warmup, "temperature": temperature,
+                     "total_steps_asked": total_steps, "minutes": minutes,
                      "steps": steps, "updates": model.rollouts, "steps_per_s": round(steps / max(learn_s, 1e-9), 1),
                      "checkpoint_every": checkpoint_every, "kept_steps": kept_steps, "checkpoints": checkpoint_rows,
                      "env": {"window_frames": int(arch["window_frames"]), "decision_frames": D.DECISION_FRAMES,
@@ -485,6 +491,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--aux-coef", type=float, default=1.0, help="weight of the supervised phase (0: none)")
     ap.add_argument("--value-warmup", type=int, default=2, help="rollouts that train only the value head")
     ap.add_argument("--torch-threads", type=int, default=1)
+    ap.add_argument("--temperature", type=float, default=1.0,
+                    help="rollout policy softmax(log p / T); below 1 samples unlikely passivations less (default 1)")
     ap.add_argument("--scenarios", default="default", choices=FINETUNE_SCENARIOS,
                     help="what the PPO env flies: default (the default generator) or a training mixture "
                          "(standard, wide: the families of python -m train --algo supervised --mixture)")
@@ -503,7 +511,7 @@ def main(argv: list[str]) -> int:
     try:
         run(a.init, a.out, a.total_steps, a.minutes, a.n_envs, a.seed, a.data, reward, ppo, a.aux_coef,
             a.value_warmup, torch_threads=a.torch_threads, command=["python", "-m", "train", *argv],
-            checkpoint_every=a.checkpoint_every, scenarios=a.scenarios)
+            checkpoint_every=a.checkpoint_every, scenarios=a.scenarios, temperature=a.temperature)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2
