@@ -88,8 +88,10 @@ def test_wide_suite_is_fixed_and_held_out():
     assert len(wide) == sum(n // 2 for _s, _h, n in WIDE_FAMILIES.values()) == 750
     assert B.suite_hash(wide) == "48a9434b0e0b1010"
     assert sum(s.omf is None for s in wide) == 452
+    wide_dev = B.suite_scenarios("wide_dev")
+    assert len(wide_dev) == 375 and B.suite_hash(wide_dev) == "717cb4fac090e48b"
     fp = {s.fingerprint() for s in wide}
-    for name in ("dev", "test", "large", "stress", "stress_dev"):
+    for name in ("dev", "test", "large", "stress", "stress_dev", "wide_dev"):
         assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
 
 

@@ -202,6 +202,8 @@ def test_checkpoints_are_kept_and_the_best_on_the_tuning_flights_is_written(tmp_
         assert card["rule_on_tuning_suites"][k] == best[k], k
     with pytest.raises(ValueError, match="--checkpoint-every"):
         FT.run(INIT, str(tmp_path / "o"), checkpoint_every=-1)
+    with pytest.raises(ValueError, match=r"--tuning-suites must be distinct names"):
+        FT.run(INIT, str(tmp_path / "o"), tuning_suites="dev,wide")
     with pytest.raises(ValueError, match=r"--scenarios must be one of \['default', 'standard', 'wide'\]"):
         FT.run(INIT, str(tmp_path / "o"), scenarios="everything")
     assert not os.path.exists(tmp_path / "o")

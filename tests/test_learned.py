@@ -203,6 +203,10 @@ def test_training_command_refuses_bad_input(tmp_path):
         run("ppo", str(tmp_path / "s"))
     with pytest.raises(ValueError, match="--mixture must be one of"):
         run("supervised", str(tmp_path / "s"), mixture="huge")
+    for bad in ("dev,test", "stress", "dev,dev", ""):  # a held-out suite is never a tuning suite
+        with pytest.raises(ValueError, match=r"--tuning-suites must be distinct names from \['dev', 'stress_dev', "
+                                             r"'wide_dev'\] \(never test"):
+            run("supervised", str(tmp_path / "s"), tuning_suites=bad)
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 

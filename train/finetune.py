@@ -381,7 +381,8 @@ def build_model(init: str, n_envs: int = 16, seed: int = 0, reward: RewardConfig
 def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.0, n_envs: int = 16, seed: int = 0,
         data: str | None = None, reward: dict | None = None, ppo: dict | None = None, aux_coef: float = 1.0,
         value_warmup: int = 2, tune_scale: float = 1.0, torch_threads: int = 1, command: list[str] | None = None,
-        checkpoint_every: int = 0, scenarios: str = "default", temperature: float = 1.0, log=print) -> str:
+        checkpoint_every: int = 0, scenarios: str = "default", temperature: float = 1.0,
+        tuning_suites=("dev", "stress_dev"), log=print) -> str:
     """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``.
 
     With ``checkpoint_every`` > 0 the network is also kept every that many environment steps; each
@@ -400,6 +401,8 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     checkpoint_every = _check("--checkpoint-every", checkpoint_every, 0, 10**9, int)
     scenario_distribution(scenarios)
     temperature = _check("--temperature", temperature, 0.05, 5.0)
+    from .supervised import check_tuning_suites, tune_and_report, tuning_flights
+    tuning_suites = check_tuning_suites(tuning_suites)
     ppo = {**PPO_DEFAULTS, **(ppo or {})}
     unknown = sorted(set(ppo) - set(PPO_DEFAULTS))
     if unknown:
@@ -426,7 +429,6 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     os.makedirs(out, exist_ok=True)
     t_start = time.perf_counter()
 
-    from .supervised import tune_and_report, tuning_flights
     log(f"[1/3] PPO from {init}: n_envs {n_envs}, up to {total_steps} steps or {minutes:g} min")
     model, w0, arch, card0 = build_model(init, n_envs, seed, reward_cfg, ppo, aux_coef, value_warmup,
                                          scenarios=scenarios, temperature=temperature)
@@ -441,8 +443,8 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     log(f"  {steps} steps in {learn_s:.0f} s ({steps / max(learn_s, 1e-9):.0f} steps/s), "
         f"{model.rollouts} updates")
 
-    log("[2/3] decision rule on dev + stress_dev keep-flights")
-    tune_fl = tuning_flights(data, tune_scale, log)
+    log(f"[2/3] decision rule on {' + '.join(tuning_suites)} keep-flights")
+    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
     candidates = [(s, w) for s, w in cb.checkpoints if s < steps] + [(steps, weights)]
     tuned = []
     for k, (s_k, w_k) in enumerate(candidates):
@@ -459,7 +461,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
         "name": os.path.basename(os.path.normpath(out)), "algo": "finetune", "teacher": None, "seed": seed,
         "init": {"path": os.path.abspath(init), "name": card0.get("name"), "algo": card0.get("algo"),
                  "decision_rule": card0.get("decision_rule")},
-        "data": {"tuning_suites": ["dev", "stress_dev"], "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
+        "data": {"tuning_suites": list(tuning_suites), "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
         "training": {"ppo": ppo, "n_envs": n_envs, "reward": vars(reward_cfg), "aux_coef": aux_coef,
                      "value_warmup": value_warmup, "temperature": temperature,
                      "total_steps_asked": total_steps, "minutes": minutes,
@@ -491,6 +493,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--aux-coef", type=float, default=1.0, help="weight of the supervised phase (0: none)")
     ap.add_argument("--value-warmup", type=int, default=2, help="rollouts that train only the value head")
     ap.add_argument("--torch-threads", type=int, default=1)
+    ap.add_argument("--tuning-suites", default="dev,stress_dev",
+                    help="comma-separated suites the rule (and a checkpoint) is chosen on: dev, stress_dev, wide_dev")
     ap.add_argument("--temperature", type=float, default=1.0,
                     help="rollout policy softmax(log p / T); below 1 samples unlikely passivations less (default 1)")
     ap.add_argument("--scenarios", default="default", choices=FINETUNE_SCENARIOS,
@@ -511,7 +515,8 @@ def main(argv: list[str]) -> int:
     try:
         run(a.init, a.out, a.total_steps, a.minutes, a.n_envs, a.seed, a.data, reward, ppo, a.aux_coef,
             a.value_warmup, torch_threads=a.torch_threads, command=["python", "-m", "train", *argv],
-            checkpoint_every=a.checkpoint_every, scenarios=a.scenarios, temperature=a.temperature)
+            checkpoint_every=a.checkpoint_every, scenarios=a.scenarios, temperature=a.temperature,
+            tuning_suites=a.tuning_suites)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2

@@ -72,15 +72,36 @@ def cached_flights(data: str | None, name: str, make, log=print) -> D.Flights:
     return fl
 
 
-def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print) -> D.Flights:
-    """The keep-flights the decision rule is chosen on: ``dev`` and ``stress_dev`` (never ``test``,
-    ``large``, ``stress`` or ``sweep``), at ``tune_scale`` of their size, cached in ``data``."""
+TUNING_SUITES = ("dev", "stress_dev", "wide_dev")  # the suites a decision rule may be chosen on
+DEFAULT_TUNING_SUITES = ("dev", "stress_dev")
+
+
+def check_tuning_suites(suites, what: str = "--tuning-suites") -> tuple[str, ...]:
+    """``suites`` (a comma-separated string or a sequence) as a tuple of tuning suites; a held-out suite is refused."""
+    names = tuple(x.strip() for x in suites.split(",")) if isinstance(suites, str) else tuple(suites)
+    bad = [x for x in names if x not in TUNING_SUITES]
+    if not names or bad or len(set(names)) != len(names):
+        raise ValueError(f"{what} must be distinct names from {list(TUNING_SUITES)} (never test, large, stress, wide "
+                         f"or sweep), got {list(names)}")
+    return names
+
+
+def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print,
+                   suites=DEFAULT_TUNING_SUITES) -> D.Flights:
+    """The keep-flights the decision rule is chosen on: ``dev``, ``stress_dev`` and (if asked)
+    ``wide_dev``, never a held-out suite, at ``tune_scale`` of their size, cached in ``data``."""
     sfx = "" if tune_scale == 1.0 else f"_x{tune_scale:g}"
-    n_dev = max(1, int(round(200 * tune_scale)))
-    return D.Flights.concat([
-        cached_flights(data, "dev" + sfx, lambda: D.fly_keep(suite_scenarios("dev", n_dev), family="dev"), log),
-        cached_flights(data, "stress_dev" + sfx, lambda: D.fly_keep(stress_scenarios("stress_dev", 0.5 * tune_scale),
-                                                                    family="stress_dev"), log)])
+
+    def scenarios(name):
+        if name == "dev":
+            return suite_scenarios("dev", max(1, int(round(200 * tune_scale))))
+        if name == "stress_dev":
+            return stress_scenarios("stress_dev", 0.5 * tune_scale)
+        full = suite_scenarios(name)
+        return full if tune_scale == 1.0 else full[::max(1, int(round(1 / tune_scale)))]
+
+    return D.Flights.concat([cached_flights(data, name + sfx, lambda: D.fly_keep(scenarios(name), family=name), log)
+                             for name in check_tuning_suites(suites)])
 
 
 def tune_and_report(weights_arrays: dict, arch: dict, tune_fl: D.Flights, log=print):
@@ -96,7 +117,7 @@ def tune_and_report(weights_arrays: dict, arch: dict, tune_fl: D.Flights, log=pr
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
         tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
-        mixture: str = "standard", log=print) -> str:
+        mixture: str = "standard", tuning_suites=DEFAULT_TUNING_SUITES, log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -105,6 +126,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--minutes must be a number in (0, 600], got {minutes!r}")
     if not (isinstance(data_scale, (int, float)) and 0 < data_scale <= 10):
         raise ValueError(f"--data-scale must be a number in (0, 10], got {data_scale!r}")
+    tuning_suites = check_tuning_suites(tuning_suites)
     if mixture not in D.TRAINING_MIXTURES:
         raise ValueError(f"--mixture must be one of {list(D.TRAINING_MIXTURES)}, got {mixture!r}")
     if not (isinstance(updates, int) and 1 <= updates <= 10_000_000):
@@ -137,8 +159,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
     log(f"  {len(train_fl)} flights ({int((train_fl.lane > 0).sum())} OMF, {int(train_fl.damaging.sum())} damaging) "
         f"in {t_data:.0f} s")
 
-    log("[2/4] tuning flights: dev + stress_dev keep-flights")
-    tune_fl = tuning_flights(data, tune_scale, log)
+    log(f"[2/4] tuning flights: {' + '.join(tuning_suites)} keep-flights")
+    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
     if algo == "supervised":
         labels = D.step_labels(train_fl)[1]
     else:
@@ -165,7 +187,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
             curve.extend(more)
     weights_arrays = net.export()
     t_train = time.perf_counter() - t_start - t_data
-    log("[4/4] decision rule on dev + stress_dev")
+    log(f"[4/4] decision rule on {' + '.join(tuning_suites)}")
     rule, table, chosen = tune_and_report(weights_arrays, arch, tune_fl, log)
     card = {
         "name": os.path.basename(os.path.normpath(out)), "algo": algo, "teacher": teacher, "seed": seed,
@@ -173,7 +195,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                  "mixture": [{"family": n, "flights": k} for n, _g, k in D.training_mixture(data_scale, mixture)],
                  "flights": len(train_fl), "omf_flights": int((train_fl.lane > 0).sum()),
                  "damaging_flights": int(train_fl.damaging.sum()), "labelled_steps": int((labels >= 0).sum()),
-                 "tuning_suites": ["dev", "stress_dev"], "tuning_scale": tune_scale,
+                 "tuning_suites": list(tuning_suites), "tuning_scale": tune_scale,
                  "tuning_flights": len(tune_fl), "seed_names": "train/<family>/i"},
         "training": {**{k: v for k, v in vars(cfg).items()}, "updates": curve[-1]["update"] if curve else 0},
         "wall_time_s": {"data": round(t_data, 1), "training": round(t_train, 1),
@@ -203,12 +225,15 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--no-mirror", action="store_true", help="no lane-mirror augmentation (an ablation)")
     ap.add_argument("--updates", type=int, default=100_000,
                     help="stop after N optimiser updates even within --minutes (a fixed budget for ablations)")
+    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
+                    help=f"comma-separated suites the decision rule is chosen on, from {list(TUNING_SUITES)} "
+                         f"(default {','.join(DEFAULT_TUNING_SUITES)})")
     ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
     a = ap.parse_args(argv)
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
             ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror,
-            updates=a.updates, mixture=a.mixture)
+            updates=a.updates, mixture=a.mixture, tuning_suites=a.tuning_suites)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2

@@ -43,8 +43,9 @@ spring_wide        spring ruptures during the manoeuvres of ``extreme_wide``
 =================  ==========================================================================
 
 ``train.detector.training_mixture("wide")`` flies them (seeds ``train/<family>/i``); the held-out
-suite ``wide`` (seeds ``wide/<family>/i``, half the training count of each family: 750 flights, 470
-healthy) measures a monitor there. No suite of wide families may be tuned on.
+suite ``wide`` (seeds ``wide/<family>/i``, half the training count of each family: 750 flights)
+measures a monitor there, and ``wide_dev`` (seeds ``wide_dev/<family>/i``, a quarter: 375 flights)
+is the one of them decision rules may be tuned on.
 """
 from __future__ import annotations
 
@@ -119,11 +120,13 @@ def stress_scenarios(name: str = "stress", scale: float = 1.0) -> list[Scenario]
 
 
 def wide_scenarios(name: str = "wide") -> list[Scenario]:
-    """The held-out ``wide`` suite: every wide family's flights, family after family, half as many
-    as the training mixture flies of it, seeds ``"{name}/{family}/i"``."""
+    """Every wide family's flights, family after family, seeds ``"{name}/{family}/i"``: ``wide``
+    (held out) half as many as the training mixture flies of each, ``wide_dev`` (tuning) a quarter."""
+    if name not in ("wide", "wide_dev"):
+        raise ValueError(f"wide_scenarios: name must be 'wide' or 'wide_dev', got {name!r}")
     out = []
     for family, (_s, _h, n) in WIDE_FAMILIES.items():
-        out.extend(family_generator(family).suite(f"{name}/{family}", n // 2))
+        out.extend(family_generator(family).suite(f"{name}/{family}", n // 2 if name == "wide" else n // 4))
     return out
 
 

@@ -1,5 +1,5 @@
 """The fixed scenario suites monitors are scored on (``--suite``): identical on every machine, their
-hash printed and stored with every result. Tune only on ``dev`` / ``stress_dev``."""
+hash printed and stored with every result. Tune only on ``dev`` / ``stress_dev`` / ``wide_dev``."""
 from __future__ import annotations
 
 import hashlib
@@ -9,7 +9,7 @@ from hydro_env.scenarios import Scenario, ScenarioGenerator
 
 from .stress import stress_scenarios, wide_scenarios
 
-SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep", "wide")
+SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep", "wide_dev", "wide")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
 MAX_SUITE_SCENARIOS = 1_000_000
 
@@ -19,7 +19,7 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     (held-out seeds of the same generator, 200), large (1,000 more held-out seeds of it), stress_dev
     / stress (the envelope families of evaluate/benchmark/stress.py, 850 / 1,700 flights; tune on stress_dev
     only), sweep (frequency x amplitude grid per OMF type), wide (the wide families past the stress
-    design, 750 flights, held out). ``n`` (None: the suite's size) takes the first ``n`` of any suite
+    design, 750 flights, held out; wide_dev: 375 others to tune on). ``n`` (None: the suite's size) takes the first ``n`` of any suite
     but the sweep."""
     if n is not None:
         if name == "sweep":
@@ -29,8 +29,8 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     if name in ("stress", "stress_dev"):
         out = stress_scenarios(name, 1.0 if name == "stress" else 0.5)
         return out[:n] if n else out
-    if name == "wide":
-        out = wide_scenarios()
+    if name in ("wide", "wide_dev"):
+        out = wide_scenarios(name)
         return out[:n] if n else out
     if name == "large":
         return ScenarioGenerator().suite("large", n or 1000)
