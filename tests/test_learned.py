@@ -310,3 +310,27 @@ def test_training_mixtures():
         D.training_mixture(1.0, "huge")
     with pytest.raises(ValueError, match="unknown stress family 'nope'.*rate_limit_wide"):
         family_generator("nope")
+
+
+def test_retune_keeps_the_network_and_chooses_the_rule_on_the_suites_given(tmp_path, tiny_data):
+    """`--algo retune` writes the same detector.npz, the rule its own table selects on the tuning
+    suites given, a card saying where the rule came from; a held-out suite is refused before any work."""
+    from train.retune import run
+    init = os.path.join(os.path.dirname(__file__), "..", "policies", "cnn_omf_w125")
+    out = run(init, str(tmp_path / "rt"), "dev,stress_dev,wide_dev", data=tiny_data, tune_scale=0.02,
+              log=lambda *a: None)
+    with np.load(os.path.join(out, "detector.npz")) as z, np.load(os.path.join(init, "detector.npz")) as z0:
+        assert sorted(z.files) == sorted(z0.files) and all(np.array_equal(z[k], z0[k]) for k in z0.files)
+    card = json.load(open(os.path.join(out, "detector.json")))
+    assert card["data"]["tuning_suites"] == ["dev", "stress_dev", "wide_dev"]
+    assert card["retuned_from"]["name"] == "cnn_omf_w125" and card["retuned_from"]["tuning_suites"] == ["dev", "stress_dev"]
+    table = json.load(open(os.path.join(out, "rule_table.json")))
+    assert D.select_rule(table) == LearnedMonitor(out).rule
+    assert card["rule_on_tuning_suites"]["n_flights"] == card["data"]["tuning_flights"] > 0
+    with pytest.raises(ValueError, match="--tuning-suites must be distinct names"):
+        run(init, str(tmp_path / "bad"), "dev,large")
+    with pytest.raises(ValueError, match="already holds a detector"):
+        run(init, out, "dev", data=tiny_data, tune_scale=0.02)
+    assert not os.path.exists(tmp_path / "bad")
+    from train.__main__ import main
+    assert main(["--algo", "retune", "--init", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2

@@ -2,7 +2,9 @@
 [--out DIR] [--resume CHECKPOINT]``: train an OMF detection policy with RL (docs/training.md);
 ``python -m train --algo supervised|bc|dagger [--teacher NAME] [--minutes M] --out DIR``: a learned
 detector from labelled flights (train/supervised.py, docs/learned_monitors.md);
-``python -m train --algo finetune --init DETECTOR --out DIR``: PPO fine-tuning of one (train/finetune.py)."""
+``python -m train --algo finetune --init DETECTOR --out DIR``: PPO fine-tuning of one (train/finetune.py);
+``python -m train --algo retune --init DETECTOR --tuning-suites S,... --out DIR``: its rule chosen again
+(train/retune.py)."""
 from __future__ import annotations
 
 import os
@@ -20,7 +22,7 @@ from .config import ALGOS, ConfigError  # noqa: E402
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
-    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune "
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune, retune "
                                    "(a learned detector: python -m train --algo supervised --help)")
     ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
     ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
@@ -52,6 +54,9 @@ def main(argv=None) -> int:
     if algo == "finetune":  # PPO fine-tuning of a learned detector (train/finetune.py)
         from .finetune import main as finetune_main
         return finetune_main(argv)
+    if algo == "retune":  # the same detector, its decision rule chosen on other tuning suites (train/retune.py)
+        from .retune import main as retune_main
+        return retune_main(argv)
     args = build_parser().parse_args(argv)
     from .trainer import train
     try:
