@@ -210,15 +210,16 @@ def test_training_command_refuses_bad_input(tmp_path):
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
-@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft"])
+@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
-    (dev + stress_dev only), and the main job scores it."""
+    (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
+    job scores it."""
     from evaluate.__main__ import shipped_detectors
     root = os.path.join(os.path.dirname(__file__), "..", "policies", name)
     m = LearnedMonitor(root)
     card = m.card
-    assert card["data"]["tuning_suites"] == ["dev", "stress_dev"]
+    assert card["data"]["tuning_suites"] in (["dev", "stress_dev"], ["dev", "stress_dev", "wide_dev"])
     table = json.load(open(os.path.join(root, "rule_table.json")))
     assert D.select_rule(table) == m.rule
     chosen = card["rule_on_tuning_suites"]
@@ -334,3 +335,29 @@ def test_retune_keeps_the_network_and_chooses_the_rule_on_the_suites_given(tmp_p
     assert not os.path.exists(tmp_path / "bad")
     from train.__main__ import main
     assert main(["--algo", "retune", "--init", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
+    """train.cases: the replay row of the detector's own rule, and one case per damaging OMF not caught
+    and per wrong-lane / early / false passivation; the families of the stress and wide suites line up."""
+    from train.cases import cases, main, suite_families
+    det = os.path.join(os.path.dirname(__file__), "..", "policies", "cnn_omf_w125")
+    out = cases(det, "smoke", data=str(tmp_path))
+    r = out["replay_row"]
+    missed = [c for c in out["cases"] if c["damaging"] and not (c["detection_time_s"] and not c["wrong_lane"])]
+    assert len(out["cases"]) >= r["false_passivations"] + r["wrong_lane"] + r["early_passivations"]
+    assert len([c for c in out["cases"] if c["damaging"]]) >= r["damaging_total"] - r["damaging_detected"]
+    assert all(c["family"] == "smoke" for c in out["cases"]) and missed is not None
+    # a rule far too loose: it passivates healthy flights, and each of those is a case
+    w, arch, card = __import__("train.finetune", fromlist=["load_detector"]).load_detector(det)
+    D.write_detector(str(tmp_path / "loose"), w, arch, DecisionRule(0.01, 1), {"name": "loose"})
+    loose = cases(str(tmp_path / "loose"), "smoke", data=str(tmp_path))
+    n_bad = sum(loose["replay_row"][k] for k in ("false_passivations", "wrong_lane", "early_passivations"))
+    assert n_bad > 0 and len(loose["cases"]) >= n_bad
+    assert sum(c["false_passivation"] for c in loose["cases"]) == loose["replay_row"]["false_passivations"]
+    fam = suite_families("stress", 1700)
+    assert fam[0] == "rate_limit" and fam[-1] == "spring_manoeuvre" and fam.count("hf_solid") == 100
+    assert suite_families("wide_dev", 375)[-1] == "spring_wide"
+    with pytest.raises(ValueError, match="--suite: unknown suite 'nope'"):
+        cases(det, "nope")
+    assert main([det, "--suite", "nope"]) == 2

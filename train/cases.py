@@ -1,0 +1,98 @@
+"""``python -m train.cases DETECTOR --suite S [--data DIR] [--json FILE]``: the flights a learned
+detector gets wrong on a suite, one by one, with when the keep flight spent its budget.
+
+Analysis only, after a detector has been chosen (it tunes nothing): the suite's keep-flights are
+replayed with the detector's own rule (``train.detector.replay_outcomes``), and every damaging OMF
+not caught, every wrong-lane, early and false passivation is listed with its family, OMF, onset,
+the time the keep flight spent its budget and whether that was before the onset (no monitor can
+then catch it without an early passivation). The replay stops the budget at the passivation, so
+budget that one actuator spends alone after a right passivation is not seen here; the benchmark
+(the env flown to its end) counts that flight as missed.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from evaluate.benchmark.stress import STRESS_FAMILIES, WIDE_FAMILIES
+from evaluate.benchmark.suites import SUITES, suite_scenarios
+from evaluate.outputs import atomic_write_json, check_output_path
+from monitors.learned import CNNWeights, DecisionRule
+
+from . import detector as D
+from .finetune import load_detector
+from .supervised import cached_flights
+
+
+def suite_families(suite: str, n: int) -> list[str]:
+    """The family of each of the suite's ``n`` scenarios (the suite's own name where it has none)."""
+    table = {"stress": (STRESS_FAMILIES, lambda k: k), "stress_dev": (STRESS_FAMILIES, lambda k: int(round(0.5 * k))),
+             "wide": (WIDE_FAMILIES, lambda k: k // 2), "wide_dev": (WIDE_FAMILIES, lambda k: k // 4)}
+    if suite not in table:
+        return [suite] * n
+    fams, count = table[suite]
+    out = [f for f, (_s, _h, k) in fams.items() for _ in range(count(k))]
+    if len(out) != n:
+        raise ValueError(f"suite {suite!r}: {n} scenarios, its families give {len(out)}")
+    return out
+
+
+def cases(detector: str, suite: str, data: str | None = None) -> dict:
+    """The replay row and the wrong cases of ``detector`` on ``suite``."""
+    weights, arch, card = load_detector(detector, "DETECTOR")
+    if suite not in SUITES:
+        raise ValueError(f"--suite: unknown suite {suite!r}; allowed: {list(SUITES)}")
+    rule = DecisionRule(**card["decision_rule"])
+    scenarios = suite_scenarios(suite)
+    fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
+    family = suite_families(suite, len(fl))
+    traces = D.probability_traces(CNNWeights(weights, tuple(arch["strides"])), arch, fl)
+    dt = D.DECISION_FRAMES * D.FRAME_S
+    rows = []
+    for i, o in enumerate(D.replay_outcomes(traces, fl, rule)):
+        caught = o["detected"] and not o["structure_spent"] and not o["wrong_lane"]
+        if (fl.damaging[i] and not caught) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
+            spent = np.flatnonzero(fl.budget[i] >= 1.0)
+            t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
+            rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": bool(fl.damaging[i]),
+                         "onset_s": o["onset_s"], "frequency_hz": o["frequency_hz"], "amplitude": o["amplitude"],
+                         "keep_spent_at_s": t_spent,
+                         "spent_before_onset": bool(t_spent is not None and o["onset_s"] is not None
+                                                    and t_spent <= o["onset_s"]),
+                         "detection_time_s": o["detection_time_s"], "wrong_lane": o["wrong_lane"],
+                         "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"]})
+    row = D.replay(traces, fl, rule)
+    keys = ("damaging_detected", "damaging_total", "omf_detected", "omf_total", "false_passivations",
+            "healthy_flights", "wrong_lane", "early_passivations")
+    return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
+            "replay_row": {k: row[k] for k in keys}, "cases": rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m train.cases", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("detector", metavar="DETECTOR")
+    ap.add_argument("--suite", required=True, help=" | ".join(SUITES))
+    ap.add_argument("--data", metavar="DIR", help="cache of the suite's keep-flights (.npz)")
+    ap.add_argument("--json", metavar="FILE")
+    a = ap.parse_args(argv)
+    try:
+        if a.json:
+            check_output_path(a.json, what="--json")
+        out = cases(a.detector, a.suite, a.data)
+    except ValueError as exc:
+        print(f"python -m train.cases: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(out["replay_row"]))
+    for r in out["cases"]:
+        print(json.dumps(r))
+    if a.json:
+        atomic_write_json(a.json, out, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
