@@ -479,3 +479,20 @@ def test_policy_files_that_do_not_fit(tmp_path):
     (d / "config.yml").write_text(cfg)
     with pytest.raises(ValueError, match="is not an SB3 model zip"):
         PolicyMonitor(str(d / "model.zip"))
+
+
+def test_env_kwargs_take_a_scenario_mixture():
+    """A training config's env_kwargs.scenario_generator may be a ScenarioMixture mapping (YAML lists
+    included); a bad one is a ConfigError naming the setting."""
+    from hydro_env.scenarios import ScenarioMixture
+    from train.config import ConfigError, env_arguments
+    args = env_arguments({"scenario_generator": {"generators": [{"tolerance_scale": 2.0},
+                                                                {"segment_duration_range_s": [0.3, 1.0]}],
+                                                 "weights": [1, 3], "names": ["tol", "fast"]}})
+    m = args["scenario_generator"]
+    assert isinstance(m, ScenarioMixture) and m.names == ("tol", "fast") and m.weights == (1.0, 3.0)
+    assert m.generators[1].segment_duration_range_s == (0.3, 1.0)
+    with pytest.raises(ConfigError, match=r"env_kwargs.scenario_generator: ScenarioMixture.weights"):
+        env_arguments({"scenario_generator": {"generators": [{}], "weights": [1, 2]}})
+    with pytest.raises(ConfigError, match=r"env_kwargs.scenario_generator"):
+        env_arguments({"scenario_generator": {"tolerance_scale": 99.0}})

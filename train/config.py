@@ -27,7 +27,7 @@ import re
 from importlib import resources
 from typing import Any, Mapping
 
-from hydro_env.scenarios import ScenarioGenerator
+from hydro_env.scenarios import ScenarioGenerator, ScenarioMixture
 from monitors.policy_format import (
     ALGO_CLASSES,
     CUSTOM_POLICIES,
@@ -50,7 +50,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "n_envs": 16,  # plants in the native batch
     "normalize": False,  # VecNormalize: bool, or a mapping of VecNormalize kwargs (norm_obs, norm_reward, ...)
     "frame_stack": 1,  # VecFrameStack over the (normalised) observation; 1 = none
-    "env_kwargs": {},  # ElevatorOMFEnv arguments (scenario_generator as a mapping of ScenarioGenerator fields)
+    "env_kwargs": {},  # ElevatorOMFEnv arguments (scenario_generator: a mapping of ScenarioGenerator or ScenarioMixture fields)
     "eval_freq": 100_000,  # environment steps between evaluations on the dev scenarios; 0 = never
     "eval_scenarios": 24,  # the first N scenarios of the dev suite
     "checkpoint_freq": 200_000,  # environment steps between checkpoints; 0 = only the final save
@@ -221,7 +221,8 @@ def _check_env_kwargs(value) -> dict:
         raise ConfigError(f"env_kwargs: unknown argument(s) {unknown}; allowed: {list(ENV_KWARGS)}")
     sg = value.get("scenario_generator")
     if sg is not None and not isinstance(sg, dict):
-        raise ConfigError("env_kwargs.scenario_generator must be a mapping of ScenarioGenerator fields")
+        raise ConfigError("env_kwargs.scenario_generator must be a mapping of ScenarioGenerator fields "
+                          "(or of ScenarioMixture's: generators, weights, names)")
     rw = value.get("reward")
     if rw is not None and not isinstance(rw, dict):
         raise ConfigError("env_kwargs.reward must be a mapping of RewardConfig fields")
@@ -233,12 +234,16 @@ def env_arguments(env_kwargs: Mapping[str, Any]) -> dict:
     out = dict(env_kwargs)
     if out.get("scenario_generator") is not None:
         sg = dict(out["scenario_generator"])
-        for k, v in sg.items():  # YAML has lists where the dataclass has tuples
-            if isinstance(v, list):
-                sg[k] = tuple(v)
         try:
-            out["scenario_generator"] = ScenarioGenerator(**sg)
-        except TypeError as exc:
+            if "generators" in sg:  # a ScenarioMixture: {generators: [...], weights: [...], names: [...]}
+                out["scenario_generator"] = ScenarioMixture(**{k: tuple(v) if isinstance(v, list) else v
+                                                               for k, v in sg.items()})
+            else:
+                for k, v in sg.items():  # YAML has lists where the dataclass has tuples
+                    if isinstance(v, list):
+                        sg[k] = tuple(v)
+                out["scenario_generator"] = ScenarioGenerator(**sg)
+        except (TypeError, ValueError) as exc:
             raise ConfigError(f"env_kwargs.scenario_generator: {exc}") from exc
     return out
 
