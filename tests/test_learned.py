@@ -355,9 +355,9 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     n_bad = sum(loose["replay_row"][k] for k in ("false_passivations", "wrong_lane", "early_passivations"))
     assert n_bad > 0 and len(loose["cases"]) >= n_bad
     assert sum(c["false_passivation"] for c in loose["cases"]) == loose["replay_row"]["false_passivations"]
-    fam = suite_families("stress", 1700)
+    fam = suite_families("stress", suite_scenarios("stress"))
     assert fam[0] == "rate_limit" and fam[-1] == "spring_manoeuvre" and fam.count("hf_solid") == 100
-    assert suite_families("wide_dev", 375)[-1] == "spring_wide"
+    assert suite_families("wide_dev", suite_scenarios("wide_dev"))[-1] == "spring_wide"
     with pytest.raises(ValueError, match="--suite: unknown suite 'nope'"):
         cases(det, "nope")
     assert main([det, "--suite", "nope"]) == 2

@@ -16,7 +16,8 @@ import sys
 
 import numpy as np
 
-from evaluate.benchmark.stress import STRESS_FAMILIES, WIDE_FAMILIES
+from evaluate.benchmark.scoring import caught
+from evaluate.benchmark.stress import FAMILY_SUITES, family_of
 from evaluate.benchmark.suites import SUITES, suite_scenarios
 from evaluate.outputs import atomic_write_json, check_output_path
 from monitors.learned import CNNWeights, DecisionRule
@@ -26,17 +27,9 @@ from .finetune import load_detector
 from .supervised import cached_flights
 
 
-def suite_families(suite: str, n: int) -> list[str]:
-    """The family of each of the suite's ``n`` scenarios (the suite's own name where it has none)."""
-    table = {"stress": (STRESS_FAMILIES, lambda k: k), "stress_dev": (STRESS_FAMILIES, lambda k: int(round(0.5 * k))),
-             "wide": (WIDE_FAMILIES, lambda k: k // 2), "wide_dev": (WIDE_FAMILIES, lambda k: k // 4)}
-    if suite not in table:
-        return [suite] * n
-    fams, count = table[suite]
-    out = [f for f, (_s, _h, k) in fams.items() for _ in range(count(k))]
-    if len(out) != n:
-        raise ValueError(f"suite {suite!r}: {n} scenarios, its families give {len(out)}")
-    return out
+def suite_families(suite: str, scenarios: list) -> list[str]:
+    """The family of each of the suite's scenarios (the suite's own name where it has none)."""
+    return family_of(scenarios, suite) if suite in FAMILY_SUITES else [suite] * len(scenarios)
 
 
 def cases(detector: str, suite: str, data: str | None = None) -> dict:
@@ -47,16 +40,15 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
     rule = DecisionRule(**card["decision_rule"])
     scenarios = suite_scenarios(suite)
     fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
-    family = suite_families(suite, len(fl))
+    family = suite_families(suite, scenarios)
     traces = D.probability_traces(CNNWeights(weights, tuple(arch["strides"])), arch, fl)
     dt = D.DECISION_FRAMES * D.FRAME_S
     rows = []
     for i, o in enumerate(D.replay_outcomes(traces, fl, rule)):
-        caught = o["detected"] and not o["structure_spent"] and not o["wrong_lane"]
-        if (fl.damaging[i] and not caught) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
+        if (o["damaging"] and not caught(o)) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
             spent = np.flatnonzero(fl.budget[i] >= 1.0)
             t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
-            rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": bool(fl.damaging[i]),
+            rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": o["damaging"],
                          "onset_s": o["onset_s"], "frequency_hz": o["frequency_hz"], "amplitude": o["amplitude"],
                          "keep_spent_at_s": t_spent,
                          "spent_before_onset": bool(t_spent is not None and o["onset_s"] is not None

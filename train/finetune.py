@@ -383,10 +383,10 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
         value_warmup: int = 2, tune_scale: float = 1.0, torch_threads: int = 1, command: list[str] | None = None,
         checkpoint_every: int = 0, scenarios: str = "default", temperature: float = 1.0,
         tuning_suites=("dev", "stress_dev"), log=print) -> str:
-    """Fine-tune ``init`` with PPO, export, re-tune the rule on dev + stress_dev, write ``out``.
+    """Fine-tune ``init`` with PPO, export, re-tune the rule on ``tuning_suites``, write ``out``.
 
     With ``checkpoint_every`` > 0 the network is also kept every that many environment steps; each
-    kept network and the last one get their own rule on dev + stress_dev, and the folder holds the
+    kept network and the last one get their own rule on the tuning suites, and the folder holds the
     best of them by :func:`train.detector.select_checkpoint` (the tuning flights only)."""
     # every argument checked before any work
     load_detector(init)
@@ -501,8 +501,8 @@ def main(argv: list[str]) -> int:
                     help="what the PPO env flies: default (the default generator) or a training mixture "
                          "(standard, wide: the families of python -m train --algo supervised --mixture)")
     ap.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
-                    help="also keep the network every STEPS env steps and write the best one on dev + stress_dev "
-                         "(default 0: the last one)")
+                    help="also keep the network every STEPS env steps and write the best one on the tuning "
+                         "suites (default 0: the last one)")
     for k, v in PPO_DEFAULTS.items():
         if k in ("gae_lambda", "ent_coef", "vf_coef", "max_grad_norm"):
             continue

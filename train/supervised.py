@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from evaluate.benchmark.stress import stress_scenarios
+from evaluate.benchmark.stress import FAMILY_SUITES, family_scenarios
 from evaluate.benchmark.suites import suite_scenarios
 from hydro_env.env_core import FEATURE_SCALE
 from monitors.learned import CNNWeights
@@ -95,10 +95,7 @@ def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print,
     def scenarios(name):
         if name == "dev":
             return suite_scenarios("dev", max(1, int(round(200 * tune_scale))))
-        if name == "stress_dev":
-            return stress_scenarios("stress_dev", 0.5 * tune_scale)
-        full = suite_scenarios(name)
-        return full if tune_scale == 1.0 else full[::max(1, int(round(1 / tune_scale)))]
+        return family_scenarios(name, FAMILY_SUITES[name][1] * tune_scale)  # stress_dev, wide_dev
 
     return D.Flights.concat([cached_flights(data, name + sfx, lambda: D.fly_keep(scenarios(name), family=name), log)
                              for name in check_tuning_suites(suites)])

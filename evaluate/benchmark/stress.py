@@ -110,31 +110,33 @@ def family_generator(family: str, **overrides) -> ScenarioGenerator:
     return ScenarioGenerator(**{"healthy_fraction": healthy, **settings, **overrides})
 
 
-def stress_scenarios(name: str = "stress", scale: float = 1.0) -> list[Scenario]:
-    """Every family's flights, family after family: ``round(scale * n)`` seeds named
-    ``"{name}/{family}"`` each (``stress``: scale 1, ``stress_dev``: 0.5)."""
+# the suites built from families: suite -> (family table, share of each family's flights)
+FAMILY_SUITES: dict[str, tuple[dict, float]] = {"stress": (STRESS_FAMILIES, 1.0), "stress_dev": (STRESS_FAMILIES, 0.5),
+                                               "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25)}
+
+
+def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]]:
+    """(family, flights) of the family suite ``name``, in order: ``round(scale * n)`` of each
+    family's ``n`` (``scale`` None: the suite's own share)."""
+    if name not in FAMILY_SUITES:
+        raise ValueError(f"unknown family suite {name!r}; allowed: {list(FAMILY_SUITES)}")
+    table, share = FAMILY_SUITES[name]
+    s = share if scale is None else scale
+    return [(family, int(round(s * n))) for family, (_s, _h, n) in table.items()]
+
+
+def family_scenarios(name: str, scale: float | None = None) -> list[Scenario]:
+    """Every family's flights of the family suite ``name``, family after family, seeds named
+    ``"{name}/{family}"`` (``family_counts``): stress 1,700, stress_dev 850, wide 750, wide_dev 375."""
     out = []
-    for family, (_s, _h, n) in STRESS_FAMILIES.items():
-        out.extend(family_generator(family).suite(f"{name}/{family}", int(round(scale * n))))
+    for family, n in family_counts(name, scale):
+        out.extend(family_generator(family).suite(f"{name}/{family}", n))
     return out
 
 
-def wide_scenarios(name: str = "wide") -> list[Scenario]:
-    """Every wide family's flights, family after family, seeds ``"{name}/{family}/i"``: ``wide``
-    (held out) half as many as the training mixture flies of each, ``wide_dev`` (tuning) a quarter."""
-    if name not in ("wide", "wide_dev"):
-        raise ValueError(f"wide_scenarios: name must be 'wide' or 'wide_dev', got {name!r}")
-    out = []
-    for family, (_s, _h, n) in WIDE_FAMILIES.items():
-        out.extend(family_generator(family).suite(f"{name}/{family}", n // 2 if name == "wide" else n // 4))
-    return out
-
-
-def family_of(scenarios: list[Scenario], name: str = "stress", scale: float = 1.0) -> list[str]:
-    """The family of each scenario of ``stress_scenarios(name, scale)``, in order."""
-    fams = []
-    for family, (_s, _h, n) in STRESS_FAMILIES.items():
-        fams.extend([family] * int(round(scale * n)))
+def family_of(scenarios: list[Scenario], name: str = "stress", scale: float | None = None) -> list[str]:
+    """The family of each scenario of ``family_scenarios(name, scale)``, in order."""
+    fams = [family for family, n in family_counts(name, scale) for _ in range(n)]
     if len(fams) != len(scenarios):
         raise ValueError(f"family_of: {len(scenarios)} scenarios, the suite {name!r} has {len(fams)}")
     return fams

@@ -7,7 +7,7 @@ import hashlib
 from hydro_env.checks import integer as _check_int
 from hydro_env.scenarios import Scenario, ScenarioGenerator
 
-from .stress import stress_scenarios, wide_scenarios
+from .stress import FAMILY_SUITES, family_scenarios
 
 SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep", "wide_dev", "wide")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
@@ -26,11 +26,8 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
             raise ValueError("n (--n) applies to the smoke, dev, test, large, stress and wide suites; the sweep suite is "
                              "a fixed grid")
         n = _check_int("n (--n, number of scenarios)", n, 1, MAX_SUITE_SCENARIOS)
-    if name in ("stress", "stress_dev"):
-        out = stress_scenarios(name, 1.0 if name == "stress" else 0.5)
-        return out[:n] if n else out
-    if name in ("wide", "wide_dev"):
-        out = wide_scenarios(name)
+    if name in FAMILY_SUITES:
+        out = family_scenarios(name)
         return out[:n] if n else out
     if name == "large":
         return ScenarioGenerator().suite("large", n or 1000)
