@@ -438,7 +438,7 @@ def select_checkpoint(rows: list[dict]) -> int:
     """The index of the best of several networks, each given by the leaderboard row of its own chosen
     rule on the tuning flights: free of false / early / wrong-lane passivations first, then the most
     damaging OMFs caught, the most OMFs caught, the lowest median latency; on a tie the later one."""
-    keys = [(_bad(r) == 0, -_bad(r), r["damaging_detected"], r["omf_detected"], -_latency(r), i)
+    keys = [(-_bad(r), r["damaging_detected"], r["omf_detected"], -_latency(r), i)
             for i, r in enumerate(rows)]
     return max(keys)[-1]
 
