@@ -219,7 +219,8 @@ def test_shipped_detector_card_and_rule(name):
     root = os.path.join(os.path.dirname(__file__), "..", "policies", name)
     m = LearnedMonitor(root)
     card = m.card
-    assert card["data"]["tuning_suites"] in (["dev", "stress_dev"], ["dev", "stress_dev", "wide_dev"])
+    assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name == "cnn_omf_wide"
+                                             else ["dev", "stress_dev"])
     table = json.load(open(os.path.join(root, "rule_table.json")))
     assert D.select_rule(table) == m.rule
     chosen = card["rule_on_tuning_suites"]
