@@ -18,11 +18,14 @@ lane 1 failed, lane 2 failed. ``symmetrize`` (default on) averages the network w
 mirror (lanes swapped in the input, classes 1 and 2 swapped in the output), so the two lanes are
 judged by the same function.
 
+Ensembles (``DetectorNets``): a detector may hold several such networks (``python -m train --algo
+ensemble``); its probabilities are their mean, each member on its own window.
+
 Decision rule (``DecisionRule``): passivate lane k once P(lane k) >= ``threshold`` for
 ``persistence`` consecutive decision steps, the same lane each time; at most once per flight
 (latched, the monitor keeps afterwards). ``threshold`` and ``persistence`` are chosen on the
-``dev`` and ``stress_dev`` suites only (``python -m train --algo supervised`` writes them into
-``detector.json``).
+tuning suites only (``dev``, ``stress_dev``, ``wide_dev``; ``python -m train --algo supervised``
+writes them into ``detector.json``).
 """
 from __future__ import annotations
 
@@ -87,8 +90,14 @@ def _conv1d_relu(x: np.ndarray, w2: np.ndarray, b: np.ndarray, k: int, stride: i
 class CNNWeights:
     """The exported network: conv weights/biases per layer, strides, head weights (``detector.npz``)."""
 
-    def __init__(self, arrays: dict, strides: tuple[int, ...]):
+    def __init__(self, arrays: dict, strides: tuple[int, ...], what: str = "detector.npz"):
         n = len(strides)
+        need = [f"conv{j}.{p}" for j in range(n) for p in ("weight", "bias")] + [
+            f"{h}.{p}" for h in ("hidden", "out") for p in ("weight", "bias")]
+        missing = [k for k in need if k not in arrays]
+        if missing:
+            raise ValueError(f"{what}: the weights lack {missing[:4]} (a network of {n} convolutions needs {need})")
+        self.arrays = {k: np.asarray(arrays[k], np.float32) for k in need}
         self.convs = [(np.asarray(arrays[f"conv{j}.weight"], np.float32), np.asarray(arrays[f"conv{j}.bias"], np.float32))
                       for j in range(n)]
         # (C_out, C_in, K) -> (K * C_in, C_out), matching the (time, channel) windows of _conv1d_relu
@@ -130,6 +139,81 @@ def probabilities(net: CNNWeights, x: np.ndarray, symmetrize: bool = True) -> np
     p = softmax(net.logits(np.concatenate([x, mirror_channels(x)])))  # both in one pass
     b = x.shape[0]
     return 0.5 * (p[:b] + p[b:][:, [0, 2, 1]])
+
+
+# ------------------------------------------------------------------ one network or an ensemble
+ARCH_KEYS = ("window_frames", "channels", "strides", "kernel", "hidden")
+MEMBER_PREFIX = "member{}."  # an ensemble's detector.npz keys: member0.conv0.weight, ...
+
+
+def check_architecture(arch, what: str) -> dict:
+    """``arch`` if it is a network architecture this code runs (the keys of ``ARCH_KEYS``, the input
+    channels and clip of this code); ValueError naming ``what`` otherwise."""
+    if not isinstance(arch, dict) or any(k not in arch for k in ARCH_KEYS):
+        raise ValueError(f"{what}: no architecture with {list(ARCH_KEYS)}")
+    if int(arch.get("input_channels", N_CHANNELS)) != N_CHANNELS or float(arch.get("clip", CLIP)) != CLIP:
+        raise ValueError(f"{what}: the network takes {arch.get('input_channels')} channels clipped at "
+                         f"{arch.get('clip')}; this code makes {N_CHANNELS} clipped at {CLIP}")
+    return arch
+
+
+class DetectorNets:
+    """A detector's networks: one, or an ensemble of several whose class probabilities are averaged.
+
+    Each member sees the last ``window_frames`` frames of its own architecture (the ensemble's window
+    is its members' longest) and is lane-mirror symmetrised if its architecture says so. An ensemble
+    of networks trained apart (other seeds, data or fine-tuning) is rarely confidently wrong where
+    its members disagree: the mean softens a lane one member alone would have declared.
+    """
+
+    def __init__(self, members: list[tuple[CNNWeights, dict]]):
+        if not members:
+            raise ValueError("DetectorNets: at least one network is needed")
+        self.members = [(w, dict(a)) for w, a in members]
+        self.window_frames = max(int(a["window_frames"]) for _w, a in self.members)
+
+    @property
+    def is_ensemble(self) -> bool:
+        return len(self.members) > 1
+
+    def probabilities(self, windows: np.ndarray) -> np.ndarray:
+        """(B, 3) class probabilities (keep, lane 1, lane 2) of (B, T, 9) physical windows, T >= ``window_frames``."""
+        out = None
+        for w, a in self.members:
+            n = int(a["window_frames"])
+            p = probabilities(w, input_channels(windows[:, -n:]), bool(a.get("symmetrize", True)))
+            out = p if out is None else out + p
+        return out / len(self.members)
+
+    # the detector.npz / detector.json form: a single network keeps the original layout
+    def arrays(self) -> dict:
+        if not self.is_ensemble:
+            return dict(self.members[0][0].arrays)
+        return {MEMBER_PREFIX.format(j) + k: v for j, (w, _a) in enumerate(self.members) for k, v in w.arrays.items()}
+
+    def card_fields(self, member_cards: list[dict] | None = None) -> dict:
+        if not self.is_ensemble:
+            return {"architecture": self.members[0][1]}
+        cards = member_cards or [{} for _ in self.members]
+        return {"members": [{**c, "architecture": a} for c, (_w, a) in zip(cards, self.members)]}
+
+    @staticmethod
+    def from_card(card: dict, arrays: dict, what: str = "detector") -> "DetectorNets":
+        """The networks a detector.json (``card``) and its detector.npz (``arrays``) describe."""
+        if "members" in card:
+            members = card["members"]
+            if not isinstance(members, list) or not members:
+                raise ValueError(f"{what}: 'members' must be a non-empty list of member networks")
+            out = []
+            for j, m in enumerate(members):
+                arch = check_architecture(m.get("architecture") if isinstance(m, dict) else None,
+                                          f"{what}: members[{j}]")
+                pre = MEMBER_PREFIX.format(j)
+                sub = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}
+                out.append((CNNWeights(sub, tuple(arch["strides"]), f"{what}: members[{j}]"), arch))
+            return DetectorNets(out)
+        arch = check_architecture(card.get("architecture"), what)
+        return DetectorNets([(CNNWeights(arrays, tuple(arch["strides"]), what), arch)])
 
 
 # ------------------------------------------------------------------ the decision rule
@@ -187,21 +271,28 @@ def is_detector(path: str) -> bool:
         os.path.isdir(path) or os.path.basename(path) in DETECTOR_FILES)
 
 
+def load_nets(path: str, what: str = "detector") -> tuple[DetectorNets, dict]:
+    """(networks, card) of a detector folder (or one of its two files), read as data only: JSON and an
+    ``.npz`` of float arrays (``allow_pickle=False``); ValueError naming ``what`` otherwise."""
+    if not isinstance(path, str) or not path or not is_detector(path):
+        raise ValueError(f"{what} {path!r} is not a learned detector: expected a folder with {list(DETECTOR_FILES)} "
+                         f"(written by python -m train --algo supervised|bc|dagger|finetune|retune|ensemble)")
+    folder = path if os.path.isdir(path) else os.path.dirname(path)
+    with open(os.path.join(folder, "detector.json")) as fh:
+        card = json.load(fh)
+    with np.load(os.path.join(folder, "detector.npz"), allow_pickle=False) as z:
+        nets = DetectorNets.from_card(card, {k: z[k] for k in z.files}, f"{what} {path!r}")
+    return nets, card
+
+
 class LearnedMonitor:
     """A learned detector (a folder written by ``python -m train --algo supervised|bc|dagger``) as a
     monitor. Loads only JSON and an ``.npz`` of float arrays (``allow_pickle=False``): no code runs."""
 
     def __init__(self, path: str, rule: DecisionRule | None = None, name: str | None = None):
         folder = path if os.path.isdir(path) else os.path.dirname(path)
-        if not is_detector(path):
-            raise ValueError(f"{path!r} is not a learned detector: expected a folder with {list(DETECTOR_FILES)}")
-        with open(os.path.join(folder, "detector.json")) as fh:
-            self.card = json.load(fh)
-        arch = self.card["architecture"]
-        with np.load(os.path.join(folder, "detector.npz"), allow_pickle=False) as z:
-            self.net = CNNWeights(dict(z), tuple(arch["strides"]))
-        self.window_frames = int(arch["window_frames"])
-        self.symmetrize = bool(arch.get("symmetrize", True))
+        self.nets, self.card = load_nets(path, "LearnedMonitor")
+        self.window_frames = self.nets.window_frames
         self.rule = rule or DecisionRule(**self.card["decision_rule"])
         self.name = name or self.card.get("name", os.path.basename(os.path.normpath(folder)))
         self._hist: np.ndarray | None = None
@@ -229,7 +320,7 @@ class LearnedMonitor:
 
     def probabilities(self, obs: np.ndarray) -> np.ndarray:
         window = self.push(obs)
-        p = probabilities(self.net, input_channels(window)[None], self.symmetrize)[0]
+        p = self.nets.probabilities(window[None])[0]
         self.last_probabilities = p
         return p
 

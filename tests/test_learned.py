@@ -362,3 +362,115 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     with pytest.raises(ValueError, match="--suite: unknown suite 'nope'"):
         cases(det, "nope")
     assert main([det, "--suite", "nope"]) == 2
+
+
+def test_near_misses_count_what_the_rule_does_not_see():
+    """near_misses: per level, OMF flights whose healthy lane reaches it after the onset, healthy flights
+    whose either lane does, OMF flights whose either lane does before the onset; each flight only up to
+    its last decision step and the step its keep flight spends the budget."""
+    n = 3
+    fl = D.Flights(np.zeros((n, 51, 9), np.float32), np.full(n, 51), np.array([1, 0, 2]), np.array([1, 0, 1]),
+                   np.array([0.05, math.inf, 0.0]), np.ones(n), np.ones(n), np.zeros((n, 6)),
+                   np.array([False, False, True]), np.arange(n), np.array(["x"] * n))
+    fl.budget[2, 2:] = 1.5  # spent after step 1: steps 2 on are never flown
+    tr = np.zeros((n, 5, 3), np.float32)
+    tr[:, :, 0] = 1.0
+    tr[0, 0] = [0.05, 0.0, 0.95]  # before the onset (step 0 ends at 22 ms)
+    tr[0, 2] = [0.08, 0.0, 0.92]  # the healthy lane 2, after the onset
+    tr[1, 1] = [0.4, 0.6, 0.0]
+    tr[1, 4] = [0.0, 0.99, 0.0]  # past the last decision step: not seen
+    tr[2, 1] = [0.0, 0.985, 0.015]  # lane 2 failed, lane 1 (healthy) at 0.985
+    tr[2, 3] = [0.0, 0.999, 0.0]  # after the budget was spent: not seen
+    m = D.near_misses(tr, fl)
+    assert (m["omf_flights"], m["healthy_flights"]) == (2, 1)
+    assert m["0.5"] == {"wrong_lane": 2, "healthy": 1, "before_onset": 1}
+    assert m["0.9"] == {"wrong_lane": 2, "healthy": 0, "before_onset": 1}
+    assert m["0.98"] == {"wrong_lane": 1, "healthy": 0, "before_onset": 0}
+
+
+@pytest.fixture(scope="module")
+def two_detectors(tmp_path_factory, net_and_weights):
+    """Two one-network detectors of different windows (250 and 125 frames)."""
+    root = tmp_path_factory.mktemp("members")
+    net, arch, _w = net_and_weights
+    D.write_detector(str(root / "a"), net.export(), arch, DecisionRule(0.9, 2), {"name": "a", "seed": 3})
+    torch.manual_seed(4)
+    net_b, arch_b = D.build_network(125)
+    with torch.no_grad():
+        for p in net_b.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    D.write_detector(str(root / "b"), net_b.export(), arch_b, DecisionRule(0.99, 1), {"name": "b", "seed": 4})
+    return str(root / "a"), str(root / "b")
+
+
+def test_ensemble_is_the_mean_of_its_members(tmp_path, flights, tiny_data, two_detectors):
+    """`--algo ensemble`: one folder with both networks, the monitor's probabilities the members' mean
+    (each on its own window) in the env as in the replay, the rule its own table selects on the tuning
+    suites, each member's origin and near misses in the card; an ensemble of an ensemble is flattened;
+    fine-tuning refuses it and retune keeps it."""
+    from evaluate.benchmark.flights import fly
+    from train.ensemble import run
+    sc, fl = flights
+    a, b = two_detectors
+    out = run(f"{a},{b}", str(tmp_path / "ens"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    m = LearnedMonitor(out)
+    assert m.nets.is_ensemble and m.window_frames == 250 and len(m.nets.members) == 2
+    card = m.card
+    assert card["algo"] == "ensemble" and [c["name"] for c in card["members"]] == ["a", "b"]
+    assert [c["architecture"]["window_frames"] for c in card["members"]] == [250, 125]
+    assert all("near_misses_on_tuning_suites" in c and os.path.isdir(c["path"]) for c in card["members"])
+    assert "near_misses" in card["rule_on_tuning_suites"] and card["data"]["tuning_suites"] == ["dev"]
+    assert D.select_rule(json.load(open(os.path.join(out, "rule_table.json")))) == m.rule
+    ta = D.probability_traces(LearnedMonitor(a).nets, None, fl)
+    tb = D.probability_traces(LearnedMonitor(b).nets, None, fl)
+    te = D.probability_traces(m.nets, None, fl)
+    np.testing.assert_allclose(te, 0.5 * (ta + tb), atol=1e-6)
+    assert np.abs(ta - tb).max() > 1e-2  # the members differ: the mean is not either of them
+    k = 1  # flown in the env, the monitor outputs the replayed ensemble trace
+    env = ElevatorOMFEnv()
+    obs, _ = env.reset(options={"scenario": sc[k]})
+    m.reset(sc[k].seed)
+    m.probabilities(obs)
+    got = []
+    for _ in range(40):
+        obs, _r, term, trunc, _i = env.step(0)
+        got.append(m.probabilities(obs))
+    np.testing.assert_allclose(np.array(got), te[k, :40], atol=1e-6)
+    assert fly(LearnedMonitor(out), sc[0])["flight_s"] > 0
+    # an ensemble of an ensemble and a detector: three networks, each card kept
+    out3 = run([out, a], str(tmp_path / "ens3"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    m3 = LearnedMonitor(out3)
+    assert len(m3.nets.members) == 3 and [c["name"] for c in m3.card["members"]] == ["a", "b", "a"]
+    np.testing.assert_allclose(D.probability_traces(m3.nets, None, fl), (2 * ta + tb) / 3, atol=1e-6)
+    from train.finetune import load_detector
+    with pytest.raises(ValueError, match="is an ensemble of 2 networks; fine-tuning takes one"):
+        load_detector(out)
+    from train.retune import run as retune
+    rt = retune(out, str(tmp_path / "rt"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    with np.load(os.path.join(rt, "detector.npz")) as z, np.load(os.path.join(out, "detector.npz")) as z0:
+        assert sorted(z.files) == sorted(z0.files) and all(np.array_equal(z[q], z0[q]) for q in z0.files)
+    assert [c["name"] for c in LearnedMonitor(rt).card["members"]] == ["a", "b"]
+
+
+def test_ensemble_refuses_bad_input_before_any_work(tmp_path, two_detectors):
+    from train.__main__ import main
+    from train.ensemble import run
+    a, b = two_detectors
+    for bad in (a, f"{a},{a}", "", f"{a},{tmp_path / 'nowhere'}", ",".join([a, b] * 9)):
+        with pytest.raises(ValueError, match="--members"):
+            run(bad, str(tmp_path / "e"))
+    with pytest.raises(ValueError, match="--tuning-suites must be distinct names"):
+        run(f"{a},{b}", str(tmp_path / "e"), "dev,stress")
+    assert not os.path.exists(tmp_path / "e")
+    assert main(["--algo", "ensemble", "--members", a, "--out", str(tmp_path / "e")]) == 2
+    # a detector.json whose members are broken, or whose weights lack a layer, says which
+    from monitors.learned import DetectorNets
+    arrays = LearnedMonitor(a).nets.arrays()
+    with pytest.raises(ValueError, match="'members' must be a non-empty list"):
+        DetectorNets.from_card({"members": []}, arrays)
+    with pytest.raises(ValueError, match=r"members\[0\]: no architecture"):
+        DetectorNets.from_card({"members": [{"name": "a"}]}, arrays)
+    with pytest.raises(ValueError, match=r"members\[0\]: the weights lack \['conv0.weight'"):
+        DetectorNets.from_card({"members": [{"architecture": LearnedMonitor(a).nets.members[0][1]}]}, arrays)
+    with pytest.raises(ValueError, match=r"lack \['out.bias'\]"):
+        CNNWeights({k: v for k, v in arrays.items() if k != "out.bias"}, (2, 2, 2, 2, 1))

@@ -4,7 +4,8 @@
 detector from labelled flights (train/supervised.py, docs/learned_monitors.md);
 ``python -m train --algo finetune --init DETECTOR --out DIR``: PPO fine-tuning of one (train/finetune.py);
 ``python -m train --algo retune --init DETECTOR --tuning-suites S,... --out DIR``: its rule chosen again
-(train/retune.py)."""
+(train/retune.py); ``python -m train --algo ensemble --members A,B,... --out DIR``: several detectors as
+one, their probabilities averaged (train/ensemble.py)."""
 from __future__ import annotations
 
 import os
@@ -22,7 +23,7 @@ from .config import ALGOS, ConfigError  # noqa: E402
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
-    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune, retune "
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune, retune, ensemble "
                                    "(a learned detector: python -m train --algo supervised --help)")
     ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
     ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
@@ -57,6 +58,9 @@ def main(argv=None) -> int:
     if algo == "retune":  # the same detector, its decision rule chosen on other tuning suites (train/retune.py)
         from .retune import main as retune_main
         return retune_main(argv)
+    if algo == "ensemble":  # several detectors as one, a rule of its own (train/ensemble.py)
+        from .ensemble import main as ensemble_main
+        return ensemble_main(argv)
     args = build_parser().parse_args(argv)
     from .trainer import train
     try:

@@ -20,10 +20,9 @@ from evaluate.benchmark.scoring import caught
 from evaluate.benchmark.stress import FAMILY_SUITES, family_of
 from evaluate.benchmark.suites import SUITES, suite_scenarios
 from evaluate.outputs import atomic_write_json, check_output_path
-from monitors.learned import CNNWeights, DecisionRule
+from monitors.learned import DecisionRule, load_nets
 
 from . import detector as D
-from .finetune import load_detector
 from .supervised import cached_flights
 
 
@@ -34,14 +33,14 @@ def suite_families(suite: str, scenarios: list) -> list[str]:
 
 def cases(detector: str, suite: str, data: str | None = None) -> dict:
     """The replay row and the wrong cases of ``detector`` on ``suite``."""
-    weights, arch, card = load_detector(detector, "DETECTOR")
+    nets, card = load_nets(detector, "DETECTOR")
     if suite not in SUITES:
         raise ValueError(f"--suite: unknown suite {suite!r}; allowed: {list(SUITES)}")
     rule = DecisionRule(**card["decision_rule"])
     scenarios = suite_scenarios(suite)
     fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
     family = suite_families(suite, scenarios)
-    traces = D.probability_traces(CNNWeights(weights, tuple(arch["strides"])), arch, fl)
+    traces = D.probability_traces(nets, None, fl)
     dt = D.DECISION_FRAMES * D.FRAME_S
     rows = []
     for i, o in enumerate(D.replay_outcomes(traces, fl, rule)):

@@ -31,8 +31,8 @@ from hydro_env.config import EnvConfig
 from hydro_env.env_core import FEATURE_SCALE, PlantBatch
 from hydro_env.outcome import flight_outcome
 from hydro_env.scenarios import OMF_KINDS, Scenario, ScenarioGenerator
-from monitors.learned import (CLIP, N_CHANNELS, DecisionRule, first_action, input_channels, mirror_channels,
-                              probabilities)
+from monitors.learned import (CLIP, N_CHANNELS, CNNWeights, DecisionRule, DetectorNets, first_action,
+                              input_channels, mirror_channels)
 
 DECISION_FRAMES = 10
 FRAME_S = 0.002
@@ -354,9 +354,22 @@ def validation_metrics(net, arch, fl: Flights, labels: np.ndarray, n: int = 4096
 
 
 # ------------------------------------------------------------------ traces and the decision rule
-def probability_traces(weights, arch: dict, fl: Flights, batch: int = 2048) -> np.ndarray:
+def as_nets(weights, arch: dict | None = None) -> DetectorNets:
+    """``weights`` as :class:`monitors.learned.DetectorNets`: already one, or one network's exported
+    arrays (or ``CNNWeights``) with its architecture ``arch``."""
+    if isinstance(weights, DetectorNets):
+        return weights
+    if arch is None:
+        raise ValueError("as_nets: one network's weights need its architecture")
+    w = weights if isinstance(weights, CNNWeights) else CNNWeights(weights, tuple(arch["strides"]))
+    return DetectorNets([(w, arch)])
+
+
+def probability_traces(weights, arch: dict | None, fl: Flights, batch: int = 2048) -> np.ndarray:
     """(F, steps, 3) the numpy monitor's probabilities at every decision step of every keep-flight:
-    what ``LearnedMonitor`` would output there (it sees the same observations until it acts)."""
+    what ``LearnedMonitor`` would output there (it sees the same observations until it acts).
+    ``weights``: a :class:`DetectorNets` (``arch`` None), or one network and its architecture."""
+    nets = as_nets(weights, arch)
     steps = fl.budget.shape[1] - 1
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
     out = np.zeros((len(fl), steps, 3), np.float32)
@@ -364,8 +377,7 @@ def probability_traces(weights, arch: dict, fl: Flights, batch: int = 2048) -> n
     ff, ss = ff.ravel(), ss.ravel()
     for b in range(0, ff.size, batch):
         f, s = ff[b:b + batch], ss[b:b + batch]
-        x = input_channels(windows(fl, f, ends[s], arch["window_frames"]))
-        out[f, s] = probabilities(weights, x, arch.get("symmetrize", True))
+        out[f, s] = nets.probabilities(windows(fl, f, ends[s], nets.window_frames))
     return out
 
 
@@ -389,6 +401,35 @@ def replay_outcomes(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> list
                            float(fl.budget[f, k + 1] if acted else fl.budget[f, stop]), stop * DECISION_FRAMES * FRAME_S)
         o["damaging"] = bool(fl.damaging[f])
         out.append(o)
+    return out
+
+
+NEAR_MISS_LEVELS = (0.5, 0.9, 0.98)
+
+
+def near_misses(traces: np.ndarray, fl: Flights, levels=NEAR_MISS_LEVELS) -> dict:
+    """How close the network comes to a bad passivation, whatever the rule: per probability level,
+    the OMF flights where the *healthy* lane's probability reaches it at or after the onset
+    (``wrong_lane``), the healthy flights where either lane's does (``healthy``), and the OMF flights
+    where either lane's does before the onset (``before_onset``); each flight up to its last decision
+    step or the step its keep flight spends the budget (where the env ends it). A margin measure for
+    choosing among networks whose rules all come out clean on the tuning flights."""
+    steps = traces.shape[1]
+    t = (1 + DECISION_FRAMES * np.arange(1, steps + 1)) * FRAME_S
+    n_act = decision_steps(fl)
+    spent = np.where((fl.budget[:, 1:] >= 1.0).any(axis=1), np.argmax(fl.budget[:, 1:] >= 1.0, axis=1) + 1, steps)
+    live = np.arange(steps)[None, :] < np.minimum(n_act, spent)[:, None]
+    omf = fl.lane > 0
+    after = t[None, :] >= fl.onset_s[:, None]
+    p_any = np.maximum(traces[:, :, 1], traces[:, :, 2])
+    p_wrong = np.where(fl.lane[:, None] == 1, traces[:, :, 2], traces[:, :, 1])
+    m_wrong = np.where(live & after, p_wrong, 0.0).max(axis=1)
+    m_before = np.where(live & ~after, p_any, 0.0).max(axis=1)
+    m_healthy = np.where(live, p_any, 0.0).max(axis=1)
+    out = {"omf_flights": int(omf.sum()), "healthy_flights": int((~omf).sum())}
+    for q in levels:
+        out[f"{q:g}"] = {"wrong_lane": int((m_wrong[omf] >= q).sum()), "healthy": int((m_healthy[~omf] >= q).sum()),
+                         "before_onset": int((m_before[omf] >= q).sum())}
     return out
 
 
@@ -455,15 +496,18 @@ def _bad(row: dict) -> int:
 
 
 # ------------------------------------------------------------------ the whole recipe
-def write_detector(folder: str, weights: dict, arch: dict, rule: DecisionRule, card: dict,
-                   files: dict | None = None) -> None:
-    """detector.npz (float arrays only) and detector.json (architecture, rule, card; strict JSON), atomically,
-    and ``files`` (name -> JSON-able object: curve.json, rule_table.json) beside them."""
+def write_detector(folder: str, weights, arch: dict | None, rule: DecisionRule, card: dict,
+                   files: dict | None = None, member_cards: list[dict] | None = None) -> None:
+    """detector.npz (float arrays only) and detector.json (architecture, or an ensemble's members
+    with theirs; rule; card; strict JSON), atomically, and ``files`` (name -> JSON-able object:
+    curve.json, rule_table.json) beside them. ``weights``/``arch`` as :func:`as_nets` takes them;
+    ``member_cards``: what detector.json says of each member of an ensemble."""
+    nets = as_nets(weights, arch)
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, "detector.tmp.npz")
-    np.savez(tmp, **weights)
+    np.savez(tmp, **nets.arrays())
     os.replace(tmp, os.path.join(folder, "detector.npz"))
-    doc = {"format": "hydro-omf learned detector 1", "architecture": arch,
+    doc = {"format": "hydro-omf learned detector 1", **nets.card_fields(member_cards),
            "decision_rule": dataclasses.asdict(rule), **card}
     atomic_write_json(os.path.join(folder, "detector.json"), doc)
     for name, obj in (files or {}).items():

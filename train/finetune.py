@@ -30,7 +30,6 @@ and ``rule_table.json``.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -43,12 +42,11 @@ from hydro_env.checks import integer, number
 from hydro_env.config import RewardConfig
 from hydro_env.env_core import FEATURE_SCALE, FEATURES
 from monitors.base import MODE
-from monitors.learned import CLIP, DETECTOR_FILES, MIRROR, MIRROR_SIGN, N_CHANNELS, channel_list, is_detector
+from monitors.learned import CLIP, MIRROR, MIRROR_SIGN, channel_list, load_nets
 
 from . import detector as D
 from .model_io import versions
 
-ARCH_KEYS = ("window_frames", "channels", "strides", "kernel", "hidden")
 # what the card records of each checkpoint's chosen rule on the tuning flights
 CHECKPOINT_KEYS = ("damaging_detected", "omf_detected", "false_passivations", "early_passivations", "wrong_lane",
                    "latency_periods_median")
@@ -56,27 +54,17 @@ CHECKPOINT_KEYS = ("damaging_detected", "omf_detected", "false_passivations", "e
 
 # ------------------------------------------------------------------ the detector as a torch module
 def load_detector(path: str, what: str = "--init") -> tuple[dict, dict, dict]:
-    """(weights, architecture, card) of a detector folder; ValueError naming ``what`` otherwise."""
-    if not isinstance(path, str) or not path:
-        raise ValueError(f"{what} must be a learned detector folder (with {list(DETECTOR_FILES)}), got {path!r}")
-    if not is_detector(path):
-        raise ValueError(f"{what} {path!r} is not a learned detector: expected a folder with {list(DETECTOR_FILES)} "
-                         f"(written by python -m train --algo supervised|bc|dagger|finetune)")
-    folder = path if os.path.isdir(path) else os.path.dirname(path)
-    with open(os.path.join(folder, "detector.json")) as fh:
-        card = json.load(fh)
-    arch = card.get("architecture")
-    if not isinstance(arch, dict) or any(k not in arch for k in ARCH_KEYS):
-        raise ValueError(f"{what} {path!r}: detector.json has no architecture with {list(ARCH_KEYS)}")
-    if int(arch.get("input_channels", N_CHANNELS)) != N_CHANNELS or float(arch.get("clip", CLIP)) != CLIP:
-        raise ValueError(f"{what} {path!r}: the detector takes {arch.get('input_channels')} channels clipped at "
-                         f"{arch.get('clip')}; this code makes {N_CHANNELS} clipped at {CLIP}")
+    """(weights, architecture, card) of a one-network detector folder; ValueError naming ``what``
+    otherwise (an ensemble is refused: fine-tune one of its members)."""
+    nets, card = load_nets(path, what)
+    if nets.is_ensemble:
+        raise ValueError(f"{what} {path!r} is an ensemble of {len(nets.members)} networks; fine-tuning takes one "
+                         f"network: give one of its members (their folders are in the card's 'members')")
+    w, arch = nets.members[0]
     if not arch.get("symmetrize", True):
         raise ValueError(f"{what} {path!r}: the detector is not lane-mirror symmetrised; fine-tuning keeps the "
                          f"policy lane-equivariant and needs symmetrize = true")
-    with np.load(os.path.join(folder, "detector.npz"), allow_pickle=False) as z:
-        weights = {k: z[k] for k in z.files}
-    return weights, arch, card
+    return dict(w.arrays), arch, card
 
 
 def torch_input_channels(obs, window_frames: int):

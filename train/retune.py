@@ -16,9 +16,9 @@ import sys
 import time
 
 from evaluate.outputs import check_output_dir
+from monitors.learned import load_nets
 
 from . import detector as D
-from .finetune import load_detector
 from .model_io import versions
 from .supervised import DEFAULT_TUNING_SUITES, check_tuning_suites, tune_and_report, tuning_flights
 
@@ -26,7 +26,7 @@ from .supervised import DEFAULT_TUNING_SUITES, check_tuning_suites, tune_and_rep
 def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None, tune_scale: float = 1.0,
         command: list[str] | None = None, log=print) -> str:
     """Write ``out``: ``init``'s network with the rule chosen on ``tuning_suites``."""
-    weights, arch, card0 = load_detector(init)
+    nets, card0 = load_nets(init, "--init")
     tuning_suites = check_tuning_suites(tuning_suites)
     check_output_dir(out, "--out")
     if os.path.exists(os.path.join(out, "detector.json")):
@@ -36,8 +36,8 @@ def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | No
     t0 = time.perf_counter()
     log(f"decision rule of {init} on {' + '.join(tuning_suites)} keep-flights")
     tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
-    rule, table, chosen = tune_and_report(weights, arch, tune_fl, log)
-    card = {k: v for k, v in card0.items() if k not in ("format", "architecture", "decision_rule")}
+    rule, table, chosen = tune_and_report(nets, None, tune_fl, log)
+    card = {k: v for k, v in card0.items() if k not in ("format", "architecture", "members", "decision_rule")}
     card.update({
         "name": os.path.basename(os.path.normpath(out)),
         "retuned_from": {"path": os.path.abspath(init), "name": card0.get("name"),
@@ -54,7 +54,8 @@ def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | No
     if os.path.exists(curve):
         with open(curve) as fh:
             extra["curve.json"] = json.load(fh)
-    D.write_detector(out, weights, arch, rule, card, {**extra, "rule_table.json": table})
+    members = [{k: v for k, v in m.items() if k != "architecture"} for m in card0.get("members", [])]
+    D.write_detector(out, nets, None, rule, card, {**extra, "rule_table.json": table}, members or None)
     log(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
     return out
 

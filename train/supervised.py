@@ -101,12 +101,14 @@ def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print,
                              for name in check_tuning_suites(suites)])
 
 
-def tune_and_report(weights_arrays: dict, arch: dict, tune_fl: D.Flights, log=print):
-    """The decision rule chosen on the tuning flights for the exported network: (rule, table, chosen row)."""
-    weights = CNNWeights(weights_arrays, tuple(arch["strides"]))
+def tune_and_report(weights, arch: dict | None, tune_fl: D.Flights, log=print):
+    """The decision rule chosen on the tuning flights for the exported network (its arrays and
+    architecture) or a ``DetectorNets``: (rule, table, chosen row); the row also holds the
+    networks' ``near_misses`` there (``train.detector.near_misses``)."""
     traces = D.probability_traces(weights, arch, tune_fl)
     rule, table = D.tune_rule(traces, tune_fl)
     chosen = next(r for r in table if r["threshold"] == rule.threshold and r["persistence"] == rule.persistence)
+    chosen = {**chosen, "near_misses": D.near_misses(traces, tune_fl)}
     log(f"  rule: threshold {rule.threshold}, persistence {rule.persistence}: {chosen}")
     return rule, table, chosen
 

@@ -1,0 +1,116 @@
+"""``python -m train --algo ensemble --members A,B[,...] --tuning-suites S[,S...] --out DIR``: several
+trained detectors as one, their class probabilities averaged, with a decision rule of its own.
+
+Why. A single network is sometimes confidently wrong about the lane: on the tuning flights the
+healthy lane's probability of ``cnn_omf_wide`` reaches 0.9 in 29 of 567 OMF flights, although its
+rule isolates none of them wrongly there. Networks trained apart (another seed, other data, RL
+fine-tuning) are rarely wrong on the same flights, so their mean keeps a wrong lane's probability
+down where they disagree (a deep ensemble: Lakshminarayanan et al., NeurIPS 2017).
+
+What it does. Each member is read as data (``monitors.learned.load_nets``; a member that is itself an
+ensemble gives its members); the mean of their probabilities is replayed on the tuning keep-flights
+(``dev``, ``stress_dev``, ``wide_dev``: never a held-out suite) and the rule is chosen there by
+the same selection as every detector's (``train.detector.tune_rule``). The folder holds every
+member's weights in one ``detector.npz`` (keys ``member<j>.``), and the card holds what each member's
+card says of its origin, the ensemble's and each member's near misses on the tuning flights
+(``train.detector.near_misses``), the command and the wall time. The monitor
+(``monitors.learned.LearnedMonitor``) runs it like any detector.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from evaluate.outputs import check_output_dir
+from monitors.learned import DetectorNets, load_nets
+
+from . import detector as D
+from .model_io import versions
+from .supervised import DEFAULT_TUNING_SUITES, check_tuning_suites, tune_and_report, tuning_flights
+
+MAX_MEMBERS = 16
+# what the ensemble's card keeps of each member's card
+MEMBER_CARD_KEYS = ("name", "algo", "teacher", "seed", "init", "decision_rule", "wall_time_s", "command", "reproduce",
+                    "retuned_from")
+
+
+def member_list(members) -> list[str]:
+    """``members`` (a comma-separated string or a sequence of folders) as a list of 2 to ``MAX_MEMBERS``
+    distinct detector folders; ValueError naming ``--members`` otherwise."""
+    names = [x.strip() for x in members.split(",")] if isinstance(members, str) else list(members or [])
+    real = [os.path.realpath(x) for x in names if isinstance(x, str) and x]
+    if len(real) != len(names) or not 2 <= len(names) <= MAX_MEMBERS or len(set(real)) != len(real):
+        raise ValueError(f"--members must be 2 to {MAX_MEMBERS} distinct detector folders, comma-separated, "
+                         f"got {names!r}")
+    return names
+
+
+def load_members(members) -> tuple[DetectorNets, list[dict]]:
+    """The members' networks as one ``DetectorNets`` and, per network, what its card says of it."""
+    nets, cards = [], []
+    for path in member_list(members):
+        n, card = load_nets(path, "--members")
+        own = {k: card[k] for k in MEMBER_CARD_KEYS if k in card}
+        if n.is_ensemble:  # flattened: each of its members, with the card it kept of each
+            for m, mc in zip(n.members, card["members"]):
+                nets.append(m)
+                cards.append({**{k: v for k, v in mc.items() if k != "architecture"},
+                              "path": os.path.abspath(path), "via": card.get("name")})
+        else:
+            nets.append(n.members[0])
+            cards.append({**own, "path": os.path.abspath(path)})
+    if len(nets) > MAX_MEMBERS:
+        raise ValueError(f"--members: {len(nets)} networks in all; at most {MAX_MEMBERS}")
+    return DetectorNets(nets), cards
+
+
+def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None, tune_scale: float = 1.0,
+        command: list[str] | None = None, log=print) -> str:
+    """Write ``out``: the ensemble of ``members`` with its rule chosen on ``tuning_suites``."""
+    nets, member_cards = load_members(members)  # every argument checked before any work
+    tuning_suites = check_tuning_suites(tuning_suites)
+    check_output_dir(out, "--out")
+    if os.path.exists(os.path.join(out, "detector.json")):
+        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
+    if data is not None:
+        check_output_dir(data, "--data")
+    t0 = time.perf_counter()
+    log(f"ensemble of {len(nets.members)} networks; decision rule on {' + '.join(tuning_suites)} keep-flights")
+    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
+    for j, (m, c) in enumerate(zip(nets.members, member_cards)):
+        c["near_misses_on_tuning_suites"] = D.near_misses(D.probability_traces(DetectorNets([m]), None, tune_fl),
+                                                          tune_fl)
+        log(f"  member {j} ({c.get('name')}): near misses {c['near_misses_on_tuning_suites']}")
+    rule, table, chosen = tune_and_report(nets, None, tune_fl, log)
+    card = {
+        "name": os.path.basename(os.path.normpath(out)), "algo": "ensemble", "teacher": None, "seed": None,
+        "data": {"tuning_suites": list(tuning_suites), "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
+        "rule_on_tuning_suites": chosen,
+        "command": command or [],
+        "wall_time_s": {"total": round(time.perf_counter() - t0, 1)},
+        "versions": versions(),
+    }
+    D.write_detector(out, nets, None, rule, card, {"rule_table.json": table}, member_cards)
+    log(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+    return out
+
+
+def main(argv: list[str]) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m train --algo ensemble", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--algo", required=True, choices=("ensemble",))
+    ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
+                    help="the detector folders whose networks are averaged (2 to 16 networks in all)")
+    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
+                    help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
+    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
+    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
+    a = ap.parse_args(argv)
+    try:
+        run(a.members, a.out, a.tuning_suites, a.data, command=["python", "-m", "train", *argv])
+    except ValueError as exc:
+        print(f"python -m train: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
