@@ -42,6 +42,12 @@ def test_metrics_on_hand_built_outcomes():
     assert m["budget_used_max"] == 1.0
     # per flight: 1, 0, 0.6, 0, 0 (wrong lane)
     assert m["score"] == pytest.approx((1 + 0 + 0.6 + 0 + 0) / 5)
+    assert (m["saveable_damaging_detected"], m["saveable_damaging_total"]) == (0, 0)  # no record says saveable
+    outs[2]["saveable"], outs[3]["saveable"] = True, False  # the missed one: nobody could have saved it
+    m = SC.leaderboard_row(outs)
+    assert (m["saveable_damaging_detected"], m["saveable_damaging_total"]) == (1, 1)
+    assert m["saveable_damaging_detected_ci95"] == SC.wilson_interval(1, 1)
+    assert (m["damaging_detected"], m["damaging_total"]) == (1, 2)  # the headline count is unchanged
 
 
 def test_suites_are_fixed():
@@ -179,3 +185,24 @@ def test_test_leaderboard_is_pinned():
     for name, pinned in PINNED_TEST_ROWS.items():
         for k, v in pinned.items():
             assert rows[name][k] == pytest.approx(v, rel=1e-9, abs=0), (name, k)
+
+
+def test_onset_oracle_tells_the_damaging_omfs_no_monitor_can_save():
+    """The onset oracle passivates the failed lane at the first decision at or after the onset. A
+    damaging OMF whose keep flight spends the budget before the onset (loads and manoeuvres alone) is
+    not saveable; a 1 Hz solid current is; the leaderboard counts the caught ones of each."""
+    sweep = [s for s in B.suite_scenarios("sweep") if s.omf.kind == "electrical_solid" and s.omf.frequency_hz == 1.0]
+    spent_early = [s for s in B.suite_scenarios("stress") if s.seed == 2721264548]  # extreme family, spring rupture
+    pick = sweep[:1] + spent_early
+    o = FL.fly_onset_oracle(pick[0])
+    assert o["detected"] and 0.0 <= o["detection_time_s"] - o["onset_s"] < 0.02 + 1e-9 and not o["structure_spent"]
+    out = FL.fly_suite(pick, ["keep", "fusion"], jobs=1)
+    keep = [r for r in out if r["monitor"] == "keep"]
+    assert [r["damaging"] for r in keep] == [True, True] and [r["saveable"] for r in keep] == [True, False]
+    assert keep[1]["flight_s"] < spent_early[0].omf.onset_s  # the keep flight ended before the OMF began
+    rows = {r["monitor"]: r for r in SC.leaderboard(out)}
+    assert (rows["keep"]["saveable_damaging_detected"], rows["keep"]["saveable_damaging_total"]) == (0, 1)
+    assert rows["fusion"]["saveable_damaging_total"] == 1 and rows["fusion"]["damaging_total"] == 2
+    assert rows["fusion"]["saveable_damaging_detected"] <= rows["fusion"]["damaging_detected"]
+    with pytest.raises(ValueError, match="no OMF"):
+        FL.fly_onset_oracle(next(s for s in B.suite_scenarios("dev") if s.omf is None))

@@ -54,7 +54,7 @@ class BenchmarkEvalCallback(BaseCallback):
         self._scenarios = suite_scenarios(self.suite)[: self.n_scenarios]
         self._env = ElevatorOMFEnv()
         # which OMFs are damaging: the benchmark's keep reference, flown once
-        keep = fly_scenarios({KEEP: KeepMonitor()}, self._scenarios, env=self._env)
+        keep = fly_scenarios({KEEP: KeepMonitor()}, self._scenarios, env=self._env, oracle=False)
         self._damaging_seeds = {r["seed"] for r in keep if r["damaging"]}
 
     def evaluate(self) -> dict:

@@ -96,7 +96,7 @@ def damaging_labels(scenarios) -> list[int]:
     """Per scenario: 1 if its OMF spends the budget when nobody passivates (the benchmark's "keep"
     reference, flown here), 0 if not or healthy."""
 
-    rows = fly_scenarios({KEEP: KeepMonitor()}, scenarios)
+    rows = fly_scenarios({KEEP: KeepMonitor()}, scenarios, oracle=False)
     return [int(r["damaging"]) for r in rows]
 
 

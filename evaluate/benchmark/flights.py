@@ -66,13 +66,32 @@ def fly_all(monitors: Mapping[str, object], scenario: Scenario, env: ElevatorOMF
     return {name: out[name] for name in monitors}
 
 
+def fly_onset_oracle(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
+    """``scenario`` with its failed lane passivated at the first decision at or after the OMF onset,
+    the truth known: the earliest right passivation a monitor can make without an early one. Its
+    outcome record; when even this flight spends the budget, no monitor can save it (the budget went
+    to loads and manoeuvres before the onset, or the remaining actuator spends it alone after)."""
+    if scenario.omf is None:
+        raise ValueError("fly_onset_oracle: the scenario has no OMF")
+    env = env or ElevatorOMFEnv()
+    _obs, info = env.reset(options={"scenario": scenario})
+    lane, onset = int(scenario.omf.lane), float(scenario.omf.onset_s)
+    while True:
+        _obs, _r, term, trunc, info = env.step(lane if info["time_s"] >= onset else 0)
+        if term or trunc:
+            return env.outcome()
+
+
 def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,
-                  env: ElevatorOMFEnv | None = None) -> list[dict]:
+                  env: ElevatorOMFEnv | None = None, oracle: bool = True) -> list[dict]:
     """Every monitor (label -> monitor) on every scenario: the outcome records, scenario by scenario,
     each scenario's in ``monitors`` order, with ``monitor`` (the label) and ``damaging``. ``damaging``
     comes from the ``"keep"`` monitor's flight when ``monitors`` has one (it must then be first),
     else from ``damaging_seeds`` (the seeds of the damaging OMF scenarios, known from a keep flight
-    flown before)."""
+    flown before). With the keep reference, a damaging OMF is also flown under the onset oracle
+    (:func:`fly_onset_oracle`) and every record gets ``saveable``: True when that flight keeps the
+    budget, False when even it spends it; None for a flight that is not a damaging OMF, when the
+    damaging seeds come from elsewhere, or with ``oracle`` False (no extra flight)."""
     labels = list(monitors)
     if KEEP in monitors:
         if labels[0] != KEEP:
@@ -85,35 +104,39 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
     out = []
     for sc in scenarios:
         rows = fly_all(monitors, sc, env)
+        saveable = None
         if KEEP in rows:
             dmg = rows[KEEP]["structure_spent"]
+            if oracle and dmg and sc.omf is not None:
+                saveable = not fly_onset_oracle(sc, env)["structure_spent"]
         else:
             dmg = sc.seed in damaging_seeds
         for label, r in rows.items():
             r["monitor"] = label
             r["damaging"] = bool(r["kind"] is not None and dmg)
+            r["saveable"] = saveable if r["damaging"] else None
             out.append(r)
     return out
 
 
 def damaging_seeds(scenarios: list[Scenario], **suite_kwargs) -> list[int]:
     """Seeds of the damaging OMF scenarios: those whose keep flight spends the budget."""
-    return sorted(r["seed"] for r in fly_suite(scenarios, [], **suite_kwargs) if r["damaging"])
+    return sorted(r["seed"] for r in fly_suite(scenarios, [], oracle=False, **suite_kwargs) if r["damaging"])
 
 
 def _chunk_worker(args):
-    specs, scen_dicts = args
+    specs, scen_dicts, oracle = args
     mons = {s: make_monitor(s) for s in specs}
-    return fly_scenarios(mons, (Scenario.from_dict(d) for d in scen_dicts))
+    return fly_scenarios(mons, (Scenario.from_dict(d) for d in scen_dicts), oracle=oracle)
 
 
 def fly_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = None, progress: bool = False,
-              backend: str = "local", address: str | None = None) -> list[dict]:
+              backend: str = "local", address: str | None = None, oracle: bool = True) -> list[dict]:
     """Every monitor spec (and the keep reference, first) on every scenario, across the cores
     (``backend`` "local", a process pool of ``jobs``) or a Ray cluster (``backend`` "ray", ``address``
     None for a local instance, "auto" or "ray://host:10001"; evaluate/scaleout/backends.py).
     Records come in scenario order, each scenario's in ``["keep", *specs]`` order, whatever the
-    backend or the number of jobs."""
+    backend or the number of jobs; ``oracle``: label ``saveable`` (:func:`fly_scenarios`)."""
     check_backend(backend)
     specs = list(dict.fromkeys([KEEP] + [s for s in specs if s != KEEP]))
     for s in specs:  # fail fast, in this process, on a bad name
@@ -124,7 +147,7 @@ def fly_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = No
         k = max(1, 4 * jobs)
         chunks = [[sc.to_dict() for sc in scenarios[i::k]] for i in range(k)]
         chunks = [c for c in chunks if c]
-        per_chunk = be.map(_chunk_worker, [(specs, c) for c in chunks],
+        per_chunk = be.map(_chunk_worker, [(specs, c, oracle) for c in chunks],
                            progress=(lambda d, t: _bar(d, t, t0)) if progress else None)
     if progress:
         sys.stderr.write("\n")
@@ -141,4 +164,4 @@ def _bar(done, total, t0):
     sys.stderr.flush()
 
 
-__all__ = ["KEEP", "damaging_seeds", "fly", "fly_all", "fly_scenarios", "fly_suite"]
+__all__ = ["KEEP", "damaging_seeds", "fly", "fly_all", "fly_onset_oracle", "fly_scenarios", "fly_suite"]

@@ -6,7 +6,8 @@ is the same for a list. The benchmark, the campaigns' summaries, Ray Tune's tria
 sweeps, the learned detectors' rule tuning and the training callback all score through here.
 
 The row: damaging OMFs caught (the failed lane passivated before the budget is spent, no wrong
-lane), false passivations (and per flight hour), wrong-lane and early passivations, all OMFs
+lane), and of them the *saveable* ones (records with ``saveable`` True: the onset oracle, which
+passivates the failed lane at the onset, keeps their budget; the others no monitor can save), false passivations (and per flight hour), wrong-lane and early passivations, all OMFs
 detected, latency in ms and in OMF periods, budget used, the small liquid currents isolated and
 the smallest liquid current detected, Wilson 95 % intervals of the rates, and the S-N ``score``:
 the mean over flights of 1 - budget used (0 for a wrong-lane or early passivation, and for any
@@ -66,6 +67,7 @@ class Tally:
     def __init__(self):
         self.n = self.n_omf = self.n_healthy = self.damaging = self.caught = self.detected = 0
         self.false = self.early = self.wrong = self.small = self.small_ok = 0
+        self.saveable = self.saveable_caught = 0
         self.healthy_s = 0.0
         self.liquid_min = math.inf
         self.per_flight, self.lat_s, self.lat_periods, self.budget = array("d"), array("d"), array("d"), array("d")
@@ -81,6 +83,9 @@ class Tally:
         self.n_omf += 1
         self.damaging += bool(o["damaging"])
         self.caught += caught(o)
+        if o.get("saveable"):
+            self.saveable += 1
+            self.saveable_caught += caught(o)
         if o["detected"]:
             self.detected += 1
             self.lat_s.append(o["detection_time_s"] - o["onset_s"])
@@ -110,6 +115,8 @@ class Tally:
             "n_flights": self.n,
             "damaging_detected": self.caught, "damaging_total": self.damaging,
             "damaging_detected_ci95": wilson_interval(self.caught, self.damaging),
+            "saveable_damaging_detected": self.saveable_caught, "saveable_damaging_total": self.saveable,
+            "saveable_damaging_detected_ci95": wilson_interval(self.saveable_caught, self.saveable),
             "false_passivation_ci95": wilson_interval(self.false, self.n_healthy),
             "wrong_lane_ci95": wilson_interval(self.wrong, self.n_omf),
             "small_liquid_isolated": self.small_ok, "small_liquid_total": self.small,
@@ -141,11 +148,12 @@ def leaderboard(outcomes: list[dict]) -> list[dict]:
 
 def format_leaderboard(rows: list[dict]) -> str:
     wn = max([16] + [len(r["monitor"]) for r in rows])
-    head = (f"{'monitor':<{wn}} {'score':>6} {'damaging':>9} {'all OMF':>8} {'false/h':>8} {'wrong':>5} "
+    head = (f"{'monitor':<{wn}} {'score':>6} {'damaging':>9} {'saveable':>9} {'all OMF':>8} {'false/h':>8} {'wrong':>5} "
             f"{'lat ms':>7} {'lat per':>7} {'budget max':>10}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(f"{r['monitor']:<{wn}} {r['score']:6.3f} {r['damaging_detected']:>4}/{r['damaging_total']:<4} "
+                     f"{r['saveable_damaging_detected']:>4}/{r['saveable_damaging_total']:<4} "
                      f"{r['omf_detected']:>3}/{r['omf_total']:<4} {r['false_passivations_per_flight_hour']:8.2f} "
                      f"{r['wrong_lane']:>5} {r['latency_ms_median']:7.0f} {r['latency_periods_median']:7.2f} "
                      f"{r['budget_used_max']:10.3f}")

@@ -409,7 +409,7 @@ def run_shard(args) -> list[dict]:
     lo, hi = k * spec["shard_size"], min((k + 1) * spec["shard_size"], spec["n_flights"])
     for i in range(lo, hi):
         sc, cond, draw = lay.scenario(i)
-        for r in fly_scenarios(mons, [sc], env=env):  # one shared flight until a monitor acts
+        for r in fly_scenarios(mons, [sc], env=env, oracle=False):  # one shared flight until a monitor acts
             r.update(flight=i, condition=cond, draw=draw, waveform=None if sc.omf is None else sc.omf.waveform)
             out.append({c: r[c] for c in COLUMN_NAMES})
     return out
