@@ -210,7 +210,7 @@ def test_training_command_refuses_bad_input(tmp_path):
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
-@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide"])
+@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -219,8 +219,14 @@ def test_shipped_detector_card_and_rule(name):
     root = os.path.join(os.path.dirname(__file__), "..", "policies", name)
     m = LearnedMonitor(root)
     card = m.card
-    assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name == "cnn_omf_wide"
+    assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in ("cnn_omf_wide", "cnn_omf_ens")
                                              else ["dev", "stress_dev"])
+    if name == "cnn_omf_ens":  # three seeds of the wide recipe, each member's origin in the card
+        assert len(m.nets.members) == 3 and [c["seed"] for c in card["members"]] == [0, 1, 2]
+        assert all(c["command"][c["command"].index("--mixture") + 1] == "wide" for c in card["members"])
+        assert card["members"][0]["name"] == "cnn_omf_wide"
+        wide = LearnedMonitor(os.path.join(root, "..", "cnn_omf_wide")).nets.members[0][0].arrays
+        assert all(np.array_equal(m.nets.members[0][0].arrays[k], v) for k, v in wide.items())
     table = json.load(open(os.path.join(root, "rule_table.json")))
     assert D.select_rule(table) == m.rule
     chosen = card["rule_on_tuning_suites"]
@@ -305,7 +311,8 @@ def test_training_mixtures():
     sc = family_generator("high_load_wide").sample(3)
     assert sc.hinge_moment.limit_inlbf == 23200.0
     assert family_generator("spring_wide").sample(0).omf.kind == "spring_rupture"
-    held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev") for s in suite_scenarios(name)}
+    held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev", "stress_b", "wide_b")
+                for s in suite_scenarios(name)}
     for f, g, n in wide:
         assert not held_out & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f
     with pytest.raises(ValueError, match="--mixture.*allowed.*standard.*wide"):

@@ -110,9 +110,12 @@ def family_generator(family: str, **overrides) -> ScenarioGenerator:
     return ScenarioGenerator(**{"healthy_fraction": healthy, **settings, **overrides})
 
 
-# the suites built from families: suite -> (family table, share of each family's flights)
+# the suites built from families: suite -> (family table, share of each family's flights). stress_b and
+# wide_b are second held-out draws of the same families (seeds of their own), added after stress and
+# wide had been flown and looked at: a fresh sample for the next choice to be judged on
 FAMILY_SUITES: dict[str, tuple[dict, float]] = {"stress": (STRESS_FAMILIES, 1.0), "stress_dev": (STRESS_FAMILIES, 0.5),
-                                               "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25)}
+                                               "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25),
+                                               "stress_b": (STRESS_FAMILIES, 1.0), "wide_b": (WIDE_FAMILIES, 0.5)}
 
 
 def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]]:
@@ -127,7 +130,8 @@ def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]
 
 def family_scenarios(name: str, scale: float | None = None) -> list[Scenario]:
     """Every family's flights of the family suite ``name``, family after family, seeds named
-    ``"{name}/{family}"`` (``family_counts``): stress 1,700, stress_dev 850, wide 750, wide_dev 375."""
+    ``"{name}/{family}"`` (``family_counts``): stress and stress_b 1,700, stress_dev 850, wide and wide_b
+    750, wide_dev 375."""
     out = []
     for family, n in family_counts(name, scale):
         out.extend(family_generator(family).suite(f"{name}/{family}", n))
