@@ -481,3 +481,22 @@ def test_ensemble_refuses_bad_input_before_any_work(tmp_path, two_detectors):
         DetectorNets.from_card({"members": [{"architecture": LearnedMonitor(a).nets.members[0][1]}]}, arrays)
     with pytest.raises(ValueError, match=r"lack \['out.bias'\]"):
         CNNWeights({k: v for k, v in arrays.items() if k != "out.bias"}, (2, 2, 2, 2, 1))
+
+
+def test_recorded_evaluations_are_of_the_suites_as_they_are():
+    """The held-out rows in the cards' eval.json were flown on the suites the code builds today (hash
+    and size), and each row adds up: its healthy flights are the suite's, saveable catches are catches."""
+    from evaluate.benchmark.suites import suite_hash
+    root = os.path.join(os.path.dirname(__file__), "..", "policies")
+    checked = 0
+    for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh")):
+        ev = json.load(open(os.path.join(root, name, "eval.json")))
+        for suite, s in (ev[key] if key else ev)["suites"].items():
+            sc = suite_scenarios(suite)
+            assert s["suite_hash"] == suite_hash(sc) and s["n_scenarios"] == len(sc), (name, suite)
+            for r in s["results"]:
+                assert r["healthy_flights"] == sum(x.omf is None for x in sc)
+                assert r["saveable_damaging_detected"] <= min(r["damaging_detected"], r["saveable_damaging_total"])
+                assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
+                checked += 1
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2

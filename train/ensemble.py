@@ -19,15 +19,14 @@ card says of its origin, the ensemble's and each member's near misses on the tun
 from __future__ import annotations
 
 import os
-import sys
 import time
 
-from evaluate.outputs import check_output_dir
 from monitors.learned import DetectorNets, load_nets
 
 from . import detector as D
 from .model_io import versions
-from .supervised import DEFAULT_TUNING_SUITES, check_tuning_suites, tune_and_report, tuning_flights
+from .supervised import (DEFAULT_TUNING_SUITES, check_detector_outputs, check_tuning_suites, tune_and_report,
+                         tuning_flights, tuning_tool_main)
 
 MAX_MEMBERS = 16
 # what the ensemble's card keeps of each member's card
@@ -70,11 +69,7 @@ def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None
     """Write ``out``: the ensemble of ``members`` with its rule chosen on ``tuning_suites``."""
     nets, member_cards = load_members(members)  # every argument checked before any work
     tuning_suites = check_tuning_suites(tuning_suites)
-    check_output_dir(out, "--out")
-    if os.path.exists(os.path.join(out, "detector.json")):
-        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
-    if data is not None:
-        check_output_dir(data, "--data")
+    check_detector_outputs(out, data)
     t0 = time.perf_counter()
     log(f"ensemble of {len(nets.members)} networks; decision rule on {' + '.join(tuning_suites)} keep-flights")
     tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
@@ -97,20 +92,8 @@ def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None
 
 
 def main(argv: list[str]) -> int:
-    import argparse
-    ap = argparse.ArgumentParser(prog="python -m train --algo ensemble", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", required=True, choices=("ensemble",))
-    ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
-                    help="the detector folders whose networks are averaged (2 to 16 networks in all)")
-    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
-                    help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
-    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
-    a = ap.parse_args(argv)
-    try:
-        run(a.members, a.out, a.tuning_suites, a.data, command=["python", "-m", "train", *argv])
-    except ValueError as exc:
-        print(f"python -m train: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return tuning_tool_main(
+        argv, "ensemble", __doc__,
+        lambda ap: ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
+                                   help="the detector folders whose networks are averaged (2 to 16 networks in all)"),
+        lambda a, command: run(a.members, a.out, a.tuning_suites, a.data, command=command))

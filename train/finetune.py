@@ -37,7 +37,6 @@ import time
 
 import numpy as np
 
-from evaluate.outputs import check_output_dir
 from hydro_env.checks import integer, number
 from hydro_env.config import RewardConfig
 from hydro_env.env_core import FEATURE_SCALE, FEATURES
@@ -389,7 +388,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
     checkpoint_every = _check("--checkpoint-every", checkpoint_every, 0, 10**9, int)
     scenario_distribution(scenarios)
     temperature = _check("--temperature", temperature, 0.05, 5.0)
-    from .supervised import check_tuning_suites, tune_and_report, tuning_flights
+    from .supervised import check_detector_outputs, check_tuning_suites, tune_and_report, tuning_flights
     tuning_suites = check_tuning_suites(tuning_suites)
     ppo = {**PPO_DEFAULTS, **(ppo or {})}
     unknown = sorted(set(ppo) - set(PPO_DEFAULTS))
@@ -407,11 +406,7 @@ def run(init: str, out: str, total_steps: int = 10_000_000, minutes: float = 20.
         reward_cfg = RewardConfig(**(reward or {}))
     except TypeError as exc:
         raise ValueError(f"reward: {exc}; allowed: {list(RewardConfig.__dataclass_fields__)}") from exc
-    check_output_dir(out, "--out")
-    if os.path.exists(os.path.join(out, "detector.json")):
-        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
-    if data is not None:
-        check_output_dir(data, "--data")
+    check_detector_outputs(out, data)
     import torch
     torch.set_num_threads(torch_threads)
     os.makedirs(out, exist_ok=True)

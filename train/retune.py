@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 
-from evaluate.outputs import check_output_dir
 from monitors.learned import load_nets
 
 from . import detector as D
 from .model_io import versions
-from .supervised import DEFAULT_TUNING_SUITES, check_tuning_suites, tune_and_report, tuning_flights
+from .supervised import (DEFAULT_TUNING_SUITES, check_detector_outputs, check_tuning_suites, tune_and_report,
+                         tuning_flights, tuning_tool_main)
 
 
 def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None, tune_scale: float = 1.0,
@@ -28,11 +27,7 @@ def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | No
     """Write ``out``: ``init``'s network with the rule chosen on ``tuning_suites``."""
     nets, card0 = load_nets(init, "--init")
     tuning_suites = check_tuning_suites(tuning_suites)
-    check_output_dir(out, "--out")
-    if os.path.exists(os.path.join(out, "detector.json")):
-        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
-    if data is not None:
-        check_output_dir(data, "--data")
+    check_detector_outputs(out, data)
     t0 = time.perf_counter()
     log(f"decision rule of {init} on {' + '.join(tuning_suites)} keep-flights")
     tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
@@ -61,19 +56,8 @@ def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | No
 
 
 def main(argv: list[str]) -> int:
-    import argparse
-    ap = argparse.ArgumentParser(prog="python -m train --algo retune", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", required=True, choices=("retune",))
-    ap.add_argument("--init", required=True, metavar="DETECTOR", help="the detector folder whose network is kept")
-    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
-                    help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
-    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
-    a = ap.parse_args(argv)
-    try:
-        run(a.init, a.out, a.tuning_suites, a.data, command=["python", "-m", "train", *argv])
-    except ValueError as exc:
-        print(f"python -m train: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return tuning_tool_main(
+        argv, "retune", __doc__,
+        lambda ap: ap.add_argument("--init", required=True, metavar="DETECTOR",
+                                   help="the detector folder whose network is kept"),
+        lambda a, command: run(a.init, a.out, a.tuning_suites, a.data, command=command))

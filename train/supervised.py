@@ -23,6 +23,7 @@ import numpy as np
 
 from evaluate.benchmark.stress import FAMILY_SUITES, family_scenarios
 from evaluate.benchmark.suites import suite_scenarios
+from evaluate.outputs import check_output_dir
 from hydro_env.env_core import FEATURE_SCALE
 from monitors.learned import CNNWeights
 from monitors.registry import make_monitor
@@ -84,6 +85,39 @@ def check_tuning_suites(suites, what: str = "--tuning-suites") -> tuple[str, ...
         raise ValueError(f"{what} must be distinct names from {list(TUNING_SUITES)} (never test, large, stress, wide "
                          f"or sweep), got {list(names)}")
     return names
+
+
+def check_detector_outputs(out: str, data: str | None = None) -> None:
+    """``--out`` a folder a detector may be written to (not holding one already) and ``--data`` (if
+    given) a folder the keep-flight cache may be written to; ValueError naming the option otherwise."""
+    check_output_dir(out, "--out")
+    if os.path.exists(os.path.join(out, "detector.json")):
+        raise ValueError(f"--out {out!r} already holds a detector; choose another folder or delete it")
+    if data is not None:
+        check_output_dir(data, "--data")
+
+
+def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments, call) -> int:
+    """The command line of a tool that writes a detector folder with a rule chosen on tuning suites
+    (``retune``, ``ensemble``): ``--algo``, the tool's own arguments (``add_arguments(parser)``),
+    ``--tuning-suites``, ``--data``, ``--out``; ``call(args, command)`` does the work. A ValueError is
+    printed as the one-line error it is, exit status 2."""
+    import argparse
+    ap = argparse.ArgumentParser(prog=f"python -m train --algo {algo}", description=description,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--algo", required=True, choices=(algo,))
+    add_arguments(ap)
+    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
+                    help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
+    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
+    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
+    a = ap.parse_args(argv)
+    try:
+        call(a, ["python", "-m", "train", *argv])
+    except ValueError as exc:
+        print(f"python -m train: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def tuning_flights(data: str | None, tune_scale: float = 1.0, log=print,
