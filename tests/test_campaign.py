@@ -326,7 +326,7 @@ def test_truncated_or_empty_shard_is_a_clear_error(tmp_path, reference):
     with pytest.raises(C.ShardError, match="expected 6"):
         C.load_results(str(out))
     p.write_text(full[:len(full) - 30])  # cut inside the last line
-    with pytest.raises(C.ShardError, match=r"shard-000001.csv: line 7 has \d+ of 22 columns"):
+    with pytest.raises(C.ShardError, match=r"shard-000001.csv: line 7 has \d+ of 23 columns"):
         C.run_campaign(spec(), str(out))
     p.write_text("")
     with pytest.raises(C.ShardError, match="shard-000001.csv: empty shard file"):

@@ -73,7 +73,7 @@ COLUMNS = (
     ("flight_s", float, False), ("budget_used", float, False), ("passivated_1", bool, False),
     ("passivated_2", bool, False), ("detected", bool, False), ("detection_time_s", float, True),
     ("wrong_lane", bool, False), ("false_passivation", bool, False), ("early_passivation", bool, False),
-    ("structure_spent", bool, False), ("damaging", bool, False),
+    ("structure_spent", bool, False), ("damaging", bool, False), ("saveable", bool, True),
 )
 COLUMN_NAMES = tuple(c[0] for c in COLUMNS)
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")  # a campaign name is a folder name
@@ -409,7 +409,7 @@ def run_shard(args) -> list[dict]:
     lo, hi = k * spec["shard_size"], min((k + 1) * spec["shard_size"], spec["n_flights"])
     for i in range(lo, hi):
         sc, cond, draw = lay.scenario(i)
-        for r in fly_scenarios(mons, [sc], env=env, oracle=False):  # one shared flight until a monitor acts
+        for r in fly_scenarios(mons, [sc], env=env):  # one shared flight until a monitor acts
             r.update(flight=i, condition=cond, draw=draw, waveform=None if sc.omf is None else sc.omf.waveform)
             out.append({c: r[c] for c in COLUMN_NAMES})
     return out
