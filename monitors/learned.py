@@ -286,7 +286,7 @@ def load_nets(path: str, what: str = "detector") -> tuple[DetectorNets, dict]:
 
 
 class LearnedMonitor:
-    """A learned detector (a folder written by ``python -m train --algo supervised|bc|dagger``) as a
+    """A learned detector (a folder written by ``python -m train --algo supervised|bc|dagger|ensemble``) as a
     monitor. Loads only JSON and an ``.npz`` of float arrays (``allow_pickle=False``): no code runs."""
 
     def __init__(self, path: str, rule: DecisionRule | None = None, name: str | None = None):
