@@ -98,13 +98,12 @@ class CNNWeights:
         if missing:
             raise ValueError(f"{what}: the weights lack {missing[:4]} (a network of {n} convolutions needs {need})")
         self.arrays = {k: np.asarray(arrays[k], np.float32) for k in need}
-        self.convs = [(np.asarray(arrays[f"conv{j}.weight"], np.float32), np.asarray(arrays[f"conv{j}.bias"], np.float32))
-                      for j in range(n)]
+        self.convs = [(self.arrays[f"conv{j}.weight"], self.arrays[f"conv{j}.bias"]) for j in range(n)]
         # (C_out, C_in, K) -> (K * C_in, C_out), matching the (time, channel) windows of _conv1d_relu
         self._w2 = [np.ascontiguousarray(w.transpose(2, 1, 0).reshape(-1, w.shape[0])) for w, _b in self.convs]
         self.strides = tuple(int(s) for s in strides)
-        self.hidden = (np.asarray(arrays["hidden.weight"], np.float32), np.asarray(arrays["hidden.bias"], np.float32))
-        self.out = (np.asarray(arrays["out.weight"], np.float32), np.asarray(arrays["out.bias"], np.float32))
+        self.hidden = (self.arrays["hidden.weight"], self.arrays["hidden.bias"])
+        self.out = (self.arrays["out.weight"], self.arrays["out.bias"])
         if self.convs[0][0].shape[1] != N_CHANNELS:
             raise ValueError(f"detector weights take {self.convs[0][0].shape[1]} input channels, this code "
                              f"makes {N_CHANNELS}")
@@ -178,12 +177,23 @@ class DetectorNets:
 
     def probabilities(self, windows: np.ndarray) -> np.ndarray:
         """(B, 3) class probabilities (keep, lane 1, lane 2) of (B, T, 9) physical windows, T >= ``window_frames``."""
-        out = None
-        for w, a in self.members:
-            n = int(a["window_frames"])
-            p = probabilities(w, input_channels(windows[:, -n:]), bool(a.get("symmetrize", True)))
-            out = p if out is None else out + p
-        return out / len(self.members)
+        return self.mean([probabilities(w, input_channels(windows[:, -int(a["window_frames"]):]),
+                                        bool(a.get("symmetrize", True))) for w, a in self.members])
+
+    @staticmethod
+    def mean(member_probabilities: list) -> np.ndarray:
+        """The ensemble's probabilities from its members', in member order (the one definition: the
+        monitor and the offline traces of ``train.ensemble`` both average through here)."""
+        out = member_probabilities[0]
+        for p in member_probabilities[1:]:
+            out = out + p
+        return out / len(member_probabilities)
+
+    @staticmethod
+    def member_origins(card: dict) -> list[dict]:
+        """What an ensemble's detector.json says of each member, its architecture left out
+        (``card_fields`` puts it back); [] for a one-network card."""
+        return [{k: v for k, v in m.items() if k != "architecture"} for m in card.get("members", [])]
 
     # the detector.npz / detector.json form: a single network keeps the original layout
     def arrays(self) -> dict:

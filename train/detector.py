@@ -381,17 +381,24 @@ def probability_traces(weights, arch: dict | None, fl: Flights, batch: int = 204
     return out
 
 
+def flown_steps(fl: Flights, steps: int) -> np.ndarray:
+    """(F,) the decision steps of each keep flight a monitor acts in: up to its last actionable step
+    and to the step its budget is spent (the env terminates the flight there), at most ``steps``."""
+    spent_any = (fl.budget[:, 1:] >= 1.0).any(axis=1)
+    spent = np.where(spent_any, np.argmax(fl.budget[:, 1:] >= 1.0, axis=1) + 1, steps)
+    return np.minimum(decision_steps(fl), np.minimum(spent, steps))
+
+
 def replay_outcomes(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> list[dict]:
     """The outcome records (hydro_env.outcome) of ``rule`` replayed on keep-flight traces, each up
     to the rule's first passivation, labelled ``damaging`` from the keep flight; the budget used
     after a passivation is approximated by the keep-flight's at that step."""
     steps = traces.shape[1]
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
-    n_act = decision_steps(fl)
+    stops = flown_steps(fl, steps)
     out = []
     for f in range(len(fl)):
-        spent = np.flatnonzero(fl.budget[f, 1:] >= 1.0)  # the env terminates the flight there
-        stop = min(int(n_act[f]), int(spent[0]) + 1 if spent.size else steps)
+        stop = int(stops[f])
         k, lane = first_action(traces[f, :stop], rule)
         acted = k >= 0
         t = ends[k] * FRAME_S if acted else None
@@ -416,9 +423,7 @@ def near_misses(traces: np.ndarray, fl: Flights, levels=NEAR_MISS_LEVELS) -> dic
     choosing among networks whose rules all come out clean on the tuning flights."""
     steps = traces.shape[1]
     t = (1 + DECISION_FRAMES * np.arange(1, steps + 1)) * FRAME_S
-    n_act = decision_steps(fl)
-    spent = np.where((fl.budget[:, 1:] >= 1.0).any(axis=1), np.argmax(fl.budget[:, 1:] >= 1.0, axis=1) + 1, steps)
-    live = np.arange(steps)[None, :] < np.minimum(n_act, spent)[:, None]
+    live = np.arange(steps)[None, :] < flown_steps(fl, steps)[:, None]
     omf = fl.lane > 0
     after = t[None, :] >= fl.onset_s[:, None]
     p_any = np.maximum(traces[:, :, 1], traces[:, :, 2])

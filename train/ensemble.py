@@ -2,7 +2,7 @@
 trained detectors as one, their class probabilities averaged, with a decision rule of its own.
 
 Why. A single network is sometimes confidently wrong about the lane: on the tuning flights the
-healthy lane's probability of ``cnn_omf_wide`` reaches 0.9 in 29 of 567 OMF flights, although its
+healthy lane's probability of ``cnn_omf_wide`` reaches 0.9 in 28 of 567 OMF flights, although its
 rule isolates none of them wrongly there. Networks trained apart (another seed, other data, RL
 fine-tuning) are rarely wrong on the same flights, so their mean keeps a wrong lane's probability
 down where they disagree (a deep ensemble: Lakshminarayanan et al., NeurIPS 2017).
@@ -25,7 +25,7 @@ from monitors.learned import DetectorNets, load_nets
 
 from . import detector as D
 from .model_io import versions
-from .supervised import (DEFAULT_TUNING_SUITES, check_detector_outputs, check_tuning_suites, tune_and_report,
+from .supervised import (DEFAULT_TUNING_SUITES, check_detector_outputs, check_tuning_suites, choose_rule,
                          tuning_flights, tuning_tool_main)
 
 MAX_MEMBERS = 16
@@ -52,10 +52,9 @@ def load_members(members) -> tuple[DetectorNets, list[dict]]:
         n, card = load_nets(path, "--members")
         own = {k: card[k] for k in MEMBER_CARD_KEYS if k in card}
         if n.is_ensemble:  # flattened: each of its members, with the card it kept of each
-            for m, mc in zip(n.members, card["members"]):
+            for m, mc in zip(n.members, DetectorNets.member_origins(card)):
                 nets.append(m)
-                cards.append({**{k: v for k, v in mc.items() if k != "architecture"},
-                              "path": os.path.abspath(path), "via": card.get("name")})
+                cards.append({**mc, "path": os.path.abspath(path), "via": card.get("name")})
         else:
             nets.append(n.members[0])
             cards.append({**own, "path": os.path.abspath(path)})
@@ -73,11 +72,12 @@ def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None
     t0 = time.perf_counter()
     log(f"ensemble of {len(nets.members)} networks; decision rule on {' + '.join(tuning_suites)} keep-flights")
     tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
+    traces = []  # each member's once: its own near misses, and the ensemble's mean
     for j, (m, c) in enumerate(zip(nets.members, member_cards)):
-        c["near_misses_on_tuning_suites"] = D.near_misses(D.probability_traces(DetectorNets([m]), None, tune_fl),
-                                                          tune_fl)
+        traces.append(D.probability_traces(DetectorNets([m]), None, tune_fl))
+        c["near_misses_on_tuning_suites"] = D.near_misses(traces[-1], tune_fl)
         log(f"  member {j} ({c.get('name')}): near misses {c['near_misses_on_tuning_suites']}")
-    rule, table, chosen = tune_and_report(nets, None, tune_fl, log)
+    rule, table, chosen = choose_rule(DetectorNets.mean(traces), tune_fl, log)
     card = {
         "name": os.path.basename(os.path.normpath(out)), "algo": "ensemble", "teacher": None, "seed": None,
         "data": {"tuning_suites": list(tuning_suites), "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},

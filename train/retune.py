@@ -14,7 +14,7 @@ import json
 import os
 import time
 
-from monitors.learned import load_nets
+from monitors.learned import DetectorNets, load_nets
 
 from . import detector as D
 from .model_io import versions
@@ -49,8 +49,8 @@ def run(init: str, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | No
     if os.path.exists(curve):
         with open(curve) as fh:
             extra["curve.json"] = json.load(fh)
-    members = [{k: v for k, v in m.items() if k != "architecture"} for m in card0.get("members", [])]
-    D.write_detector(out, nets, None, rule, card, {**extra, "rule_table.json": table}, members or None)
+    D.write_detector(out, nets, None, rule, card, {**extra, "rule_table.json": table},
+                     DetectorNets.member_origins(card0) or None)
     log(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
     return out
 

@@ -139,7 +139,11 @@ def tune_and_report(weights, arch: dict | None, tune_fl: D.Flights, log=print):
     """The decision rule chosen on the tuning flights for the exported network (its arrays and
     architecture) or a ``DetectorNets``: (rule, table, chosen row); the row also holds the
     networks' ``near_misses`` there (``train.detector.near_misses``)."""
-    traces = D.probability_traces(weights, arch, tune_fl)
+    return choose_rule(D.probability_traces(weights, arch, tune_fl), tune_fl, log)
+
+
+def choose_rule(traces, tune_fl: D.Flights, log=print):
+    """:func:`tune_and_report` from the networks' probability traces on the tuning flights."""
     rule, table = D.tune_rule(traces, tune_fl)
     chosen = next(r for r in table if r["threshold"] == rule.threshold and r["persistence"] == rule.persistence)
     chosen = {**chosen, "near_misses": D.near_misses(traces, tune_fl)}
