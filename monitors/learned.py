@@ -36,8 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import COMMAND, CURRENT, DELTA_P, LVDT, frames
+from .residual import valve_velocity_residual_in_s
 
-N_CHANNELS = 13
+N_CHANNELS = 13  # the "base" channel set's
 FRAMES_PER_STEP = 10  # the default env's window and decision period (frames of 2 ms)
 CLIP = 20.0
 CHANNEL_NAMES = ("lvdt_1", "lvdt_2", "lvdt_1_detrended", "lvdt_2_detrended", "delta_p_1", "delta_p_2",
@@ -46,11 +47,28 @@ CHANNEL_NAMES = ("lvdt_1", "lvdt_2", "lvdt_1_detrended", "lvdt_2_detrended", "de
 # the lane mirror: channel j of the mirrored input is channel MIRROR[j] of the input, with sign MIRROR_SIGN[j]
 MIRROR = np.array([1, 0, 3, 2, 5, 4, 7, 6, 8, 9, 10, 11, 12])
 MIRROR_SIGN = np.array([1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1, -1, -1], dtype=np.float32)
+# "valve_residual" adds, per lane, the on-board valve model's velocity residual
+# (monitors.residual.valve_velocity_residual_in_s) over 0.25 in/s
+VALVE_RESIDUAL_SCALE_IN_S = 0.25
+CHANNEL_SETS = {
+    "base": {"names": CHANNEL_NAMES, "mirror": MIRROR, "sign": MIRROR_SIGN},
+    "valve_residual": {"names": CHANNEL_NAMES + ("valve_residual_1", "valve_residual_2"),
+                       "mirror": np.concatenate([MIRROR, [14, 13]]),
+                       "sign": np.concatenate([MIRROR_SIGN, np.ones(2, np.float32)])},
+}
+DEFAULT_CHANNEL_SET = "base"  # what a detector whose architecture names none takes
+
+
+def n_channels(channel_set: str = DEFAULT_CHANNEL_SET) -> int:
+    """The number of input channels of ``channel_set`` (ValueError naming the allowed sets otherwise)."""
+    if channel_set not in CHANNEL_SETS:
+        raise ValueError(f"channel_set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
+    return len(CHANNEL_SETS[channel_set]["names"])
 
 
 def channel_list(w, detrend) -> list:
-    """The ``N_CHANNELS`` channels, unclipped, of a (..., T, 9) window of physical frames ``w``
-    (numpy or torch: ``detrend(x)`` takes each series' mean over time off)."""
+    """The ``N_CHANNELS`` channels of the base set, unclipped, of a (..., T, 9) window of physical
+    frames ``w`` (numpy or torch: ``detrend(x)`` takes each series' mean over time off)."""
     lv1, lv2 = w[..., LVDT[0]], w[..., LVDT[1]]  # in
     dp1, dp2 = w[..., DELTA_P[0]], w[..., DELTA_P[1]]  # psi
     i1, i2 = w[..., CURRENT[0]], w[..., CURRENT[1]]  # mA
@@ -60,17 +78,25 @@ def channel_list(w, detrend) -> list:
             (i1 - i2) / 0.5]
 
 
-def input_channels(window: np.ndarray) -> np.ndarray:
-    """(N_CHANNELS, T) float32 network input from a (T, 9) window of physical frames, or a batch
-    (B, N_CHANNELS, T) from (B, T, 9)."""
+def input_channels(window: np.ndarray, channel_set: str = DEFAULT_CHANNEL_SET) -> np.ndarray:
+    """(C, T) float32 network input of ``channel_set`` (C = ``n_channels(channel_set)``) from a (T, 9)
+    window of physical frames, or a batch (B, C, T) from (B, T, 9)."""
+    n_channels(channel_set)
     w = np.asarray(window, dtype=np.float32)
-    ch = np.stack(channel_list(w, lambda x: x - x.mean(axis=-1, keepdims=True)), axis=-2)
-    return np.clip(ch, -CLIP, CLIP)
+    chans = channel_list(w, lambda x: x - x.mean(axis=-1, keepdims=True))
+    if channel_set == "valve_residual":
+        chans += [valve_velocity_residual_in_s(w[..., LVDT[j]], w[..., CURRENT[j]], w[..., DELTA_P[j]])
+                  / VALVE_RESIDUAL_SCALE_IN_S for j in (0, 1)]
+    return np.clip(np.stack(chans, axis=-2), -CLIP, CLIP)
 
 
 def mirror_channels(x: np.ndarray) -> np.ndarray:
-    """The lane mirror of a network input (..., N_CHANNELS, T): lanes swapped."""
-    return x[..., MIRROR, :] * MIRROR_SIGN[:, None]
+    """The lane mirror of a network input (..., C, T) of any channel set (told apart by C): lanes swapped."""
+    sets = [v for v in CHANNEL_SETS.values() if len(v["names"]) == x.shape[-2]]
+    if not sets:
+        raise ValueError(f"mirror_channels: an input of {x.shape[-2]} channels; the channel sets have "
+                         f"{[len(v['names']) for v in CHANNEL_SETS.values()]}")
+    return x[..., sets[0]["mirror"], :] * sets[0]["sign"][:, None]
 
 
 # ------------------------------------------------------------------ the network in numpy
@@ -90,7 +116,8 @@ def _conv1d_relu(x: np.ndarray, w2: np.ndarray, b: np.ndarray, k: int, stride: i
 class CNNWeights:
     """The exported network: conv weights/biases per layer, strides, head weights (``detector.npz``)."""
 
-    def __init__(self, arrays: dict, strides: tuple[int, ...], what: str = "detector.npz"):
+    def __init__(self, arrays: dict, strides: tuple[int, ...], what: str = "detector.npz",
+                 input_channels: int = N_CHANNELS):
         n = len(strides)
         need = [f"conv{j}.{p}" for j in range(n) for p in ("weight", "bias")] + [
             f"{h}.{p}" for h in ("hidden", "out") for p in ("weight", "bias")]
@@ -104,9 +131,9 @@ class CNNWeights:
         self.strides = tuple(int(s) for s in strides)
         self.hidden = (self.arrays["hidden.weight"], self.arrays["hidden.bias"])
         self.out = (self.arrays["out.weight"], self.arrays["out.bias"])
-        if self.convs[0][0].shape[1] != N_CHANNELS:
-            raise ValueError(f"detector weights take {self.convs[0][0].shape[1]} input channels, this code "
-                             f"makes {N_CHANNELS}")
+        if self.convs[0][0].shape[1] != int(input_channels):
+            raise ValueError(f"{what}: the weights take {self.convs[0][0].shape[1]} input channels, the "
+                             f"architecture's channel set makes {int(input_channels)}")
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         """(B, 3) logits from (B, N_CHANNELS, T) inputs."""
@@ -150,10 +177,20 @@ def check_architecture(arch, what: str) -> dict:
     channels and clip of this code); ValueError naming ``what`` otherwise."""
     if not isinstance(arch, dict) or any(k not in arch for k in ARCH_KEYS):
         raise ValueError(f"{what}: no architecture with {list(ARCH_KEYS)}")
-    if int(arch.get("input_channels", N_CHANNELS)) != N_CHANNELS or float(arch.get("clip", CLIP)) != CLIP:
+    channel_set = arch.get("channel_set", DEFAULT_CHANNEL_SET)
+    if channel_set not in CHANNEL_SETS:
+        raise ValueError(f"{what}: channel_set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
+    n = n_channels(channel_set)
+    if int(arch.get("input_channels", n)) != n or float(arch.get("clip", CLIP)) != CLIP:
         raise ValueError(f"{what}: the network takes {arch.get('input_channels')} channels clipped at "
-                         f"{arch.get('clip')}; this code makes {N_CHANNELS} clipped at {CLIP}")
+                         f"{arch.get('clip')}; this code makes {n} ({channel_set!r}) clipped at {CLIP}")
     return arch
+
+
+def arch_channels(arch: dict) -> tuple[str, int]:
+    """(channel set, number of input channels) of a network architecture."""
+    channel_set = arch.get("channel_set", DEFAULT_CHANNEL_SET)
+    return channel_set, n_channels(channel_set)
 
 
 class DetectorNets:
@@ -177,7 +214,7 @@ class DetectorNets:
 
     def probabilities(self, windows: np.ndarray) -> np.ndarray:
         """(B, 3) class probabilities (keep, lane 1, lane 2) of (B, T, 9) physical windows, T >= ``window_frames``."""
-        return self.mean([probabilities(w, input_channels(windows[:, -int(a["window_frames"]):]),
+        return self.mean([probabilities(w, input_channels(windows[:, -int(a["window_frames"]):], arch_channels(a)[0]),
                                         bool(a.get("symmetrize", True))) for w, a in self.members])
 
     @staticmethod
@@ -220,10 +257,11 @@ class DetectorNets:
                                           f"{what}: members[{j}]")
                 pre = MEMBER_PREFIX.format(j)
                 sub = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}
-                out.append((CNNWeights(sub, tuple(arch["strides"]), f"{what}: members[{j}]"), arch))
+                out.append((CNNWeights(sub, tuple(arch["strides"]), f"{what}: members[{j}]", arch_channels(arch)[1]),
+                            arch))
             return DetectorNets(out)
         arch = check_architecture(card.get("architecture"), what)
-        return DetectorNets([(CNNWeights(arrays, tuple(arch["strides"]), what), arch)])
+        return DetectorNets([(CNNWeights(arrays, tuple(arch["strides"]), what, arch_channels(arch)[1]), arch)])
 
 
 # ------------------------------------------------------------------ the decision rule

@@ -109,6 +109,40 @@ def bandpass_sections(f_lo_hz: float, f_hi_hz: float) -> list[np.ndarray]:
     return [_biquad("highpass", f_lo_hz), _biquad("lowpass", f_hi_hz)]
 
 
+# the on-board valve model's identified constants (module docstring); ValveModel and the learned
+# detectors' valve-residual channels share them
+KV_IN_S_PER_MA, DP_MAX_PSI, DELAY_FRAMES, DEADBAND_MA = 0.55, 2900.0, 6, 0.2
+
+
+def valve_velocity_residual_in_s(lvdt_in, current_ma, delta_p_psi, kv_in_s_per_ma: float = KV_IN_S_PER_MA,
+                                 dp_max_psi: float = DP_MAX_PSI, delay_frames: int = DELAY_FRAMES,
+                                 deadband_ma: float = DEADBAND_MA):
+    """One lane's valve-model velocity residual over a window, in in/s: the LVDT velocity (central
+    differences, one-sided at the ends) minus the ideal-orifice valve model's velocity
+    ``Kv sign(i) max(0, |i| - i_db) sqrt(max(0, 1 - sign(i) dP / dP_max))`` of the current and pressure
+    ``delay_frames`` earlier (the first frame's before the window starts). Arrays (..., T), numpy.
+
+    A stateless window function (the learned detectors' ``valve_residual`` channels): where
+    :class:`ValveModel` integrates the same model against the LVDT with a slow observer, this compares
+    velocities, so a window's value depends on that window only. It isolates what the lane differences
+    cannot: a current failure moves the failed lane's ram without its commanded current (the residual
+    of that lane oscillates), an LVDT failure shows a velocity its own loop's current does not explain
+    (the failed lane's, again), while the healthy lane's model keeps explaining its own LVDT."""
+    lv = np.asarray(lvdt_in, dtype=np.float32)
+    i = np.asarray(current_ma, dtype=np.float32)
+    dp = np.asarray(delta_p_psi, dtype=np.float32)
+    v = np.gradient(lv, FRAME_PERIOD_S, axis=-1)
+    d = int(delay_frames)
+    if d > 0:
+        pad_i = np.repeat(i[..., :1], d, axis=-1)
+        pad_dp = np.repeat(dp[..., :1], d, axis=-1)
+        i = np.concatenate([pad_i, i[..., :-d]], axis=-1)
+        dp = np.concatenate([pad_dp, dp[..., :-d]], axis=-1)
+    s = np.where(i >= 0, np.float32(1.0), np.float32(-1.0))
+    u = s * np.maximum(0.0, np.abs(i) - deadband_ma) * np.sqrt(np.maximum(0.0, 1.0 - s * dp / dp_max_psi))
+    return (v - kv_in_s_per_ma * u).astype(np.float32)
+
+
 @njit(cache=True)
 def _valve_block(lvdt, cur, dp, x_est, bias, delay_buf, kv, dp_max, l1_ts, l2_ts, ts, deadband):
     n = lvdt.shape[0]
@@ -135,8 +169,8 @@ def _valve_block(lvdt, cur, dp, x_est, bias, delay_buf, kv, dp_max, l1_ts, l2_ts
 class ValveModel:
     """Per-lane ram-position estimate from the commanded current and dP; returns LVDT - estimate."""
 
-    def __init__(self, kv_in_s_per_ma: float = 0.55, dp_max_psi: float = 2900.0, delay_frames: int = 6,
-                 correction_rad_s: float = 1.0, deadband_ma: float = 0.2):
+    def __init__(self, kv_in_s_per_ma: float = KV_IN_S_PER_MA, dp_max_psi: float = DP_MAX_PSI,
+                 delay_frames: int = DELAY_FRAMES, correction_rad_s: float = 1.0, deadband_ma: float = DEADBAND_MA):
         self.deadband = float(deadband_ma)
         self.kv, self.dp_max, self.delay = float(kv_in_s_per_ma), float(dp_max_psi), max(1, int(delay_frames))
         w = float(correction_rad_s)

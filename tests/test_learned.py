@@ -11,8 +11,9 @@ from evaluate.benchmark.scoring import leaderboard_row, wilson_interval
 from evaluate.benchmark.suites import suite_scenarios
 from monitors.registry import make_monitor
 from hydro_env.env import ElevatorOMFEnv
-from monitors.learned import (DecisionRule, LearnedMonitor, CNNWeights, first_action, input_channels, is_detector,
-                              mirror_channels, probabilities)
+from monitors.learned import (DecisionRule, LearnedMonitor, CNNWeights, check_architecture, first_action,
+                              input_channels, is_detector, mirror_channels, n_channels, probabilities)
+from monitors.residual import KV_IN_S_PER_MA, valve_velocity_residual_in_s
 
 torch = pytest.importorskip("torch")
 from train import detector as D  # noqa: E402
@@ -24,21 +25,27 @@ def flights():
     return sc, D.fly_keep(sc, family="smoke")
 
 
-@pytest.fixture(scope="module")
-def net_and_weights():
+@pytest.fixture(scope="module", params=["base", "valve_residual"])
+def net_and_weights(request):
     torch.manual_seed(3)
-    net, arch = D.build_network(250)
+    net, arch = D.build_network(250, channel_set=request.param)
+    assert arch.get("channel_set", "base") == request.param
     with torch.no_grad():  # biases away from 0 so that ReLUs and classes are exercised
         for p in net.parameters():
             p.add_(0.05 * torch.randn_like(p))
-    return net, arch, CNNWeights(net.export(), tuple(arch["strides"]))
+    return net, arch, D.as_nets(net.export(), arch).members[0][0]
+
+
+def _inputs(window, arch):
+    return input_channels(window, arch.get("channel_set", "base"))
 
 
 def test_numpy_forward_is_the_torch_network(flights, net_and_weights):
     _sc, fl = flights
     net, arch, w = net_and_weights
     ends = np.array([11, 301, 1201, 2001, 1991, 1501])
-    x = input_channels(D.windows(fl, np.arange(6), ends, arch["window_frames"]))
+    x = _inputs(D.windows(fl, np.arange(6), ends, arch["window_frames"]), arch)
+    assert x.shape == (6, n_channels(arch.get("channel_set", "base")), arch["window_frames"])
     with torch.no_grad():
         z = net(torch.from_numpy(x)).numpy()
     assert np.abs(z).max() > 1e-2  # not a trivial all-zero network
@@ -48,7 +55,7 @@ def test_numpy_forward_is_the_torch_network(flights, net_and_weights):
 def test_lane_mirror_is_exact(flights, net_and_weights):
     _sc, fl = flights
     _net, arch, w = net_and_weights
-    x = input_channels(D.windows(fl, np.arange(6), np.full(6, 1501), arch["window_frames"]))
+    x = _inputs(D.windows(fl, np.arange(6), np.full(6, 1501), arch["window_frames"]), arch)
     p = probabilities(w, x)
     pm = probabilities(w, mirror_channels(x))
     np.testing.assert_allclose(pm, p[:, [0, 2, 1]], atol=1e-6)
@@ -56,7 +63,7 @@ def test_lane_mirror_is_exact(flights, net_and_weights):
     # mirroring the physical window (lanes swapped) is mirroring the channels
     win = D.windows(fl, np.arange(6), np.full(6, 1501), arch["window_frames"])
     swapped = win[..., [1, 0, 3, 2, 5, 4, 6, 8, 7]]
-    np.testing.assert_allclose(input_channels(swapped), mirror_channels(x), atol=1e-6)
+    np.testing.assert_allclose(_inputs(swapped, arch), mirror_channels(x), atol=1e-6)
 
 
 def test_monitor_in_the_env_equals_the_replayed_trace(tmp_path, flights, net_and_weights):
@@ -500,3 +507,57 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
                 checked += 1
     assert checked == 2 * 5 + 3 * 2 + 2 * 2
+
+
+def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
+    """The valve-residual channels: a ram that moves as the on-board model says (the velocity of the
+    current and pressure 6 frames earlier) has a residual of 0 inside the window; a velocity the
+    current does not explain (an LVDT failure) or a current that moves nothing (a current failure)
+    shows on that lane only."""
+    from monitors.base import FRAME_PERIOD_S
+    t = np.arange(400) * FRAME_PERIOD_S
+    cur = np.stack([3.0 * np.sin(2 * np.pi * 1.3 * t), -2.0 + 0.0 * t])  # mA, lane 2 steady past the dead band
+    dp = np.stack([500.0 * np.cos(2 * np.pi * 0.7 * t), 800.0 + 0.0 * t])  # psi
+    d = 6
+    cur_del = np.concatenate([np.repeat(cur[:, :1], d, 1), cur[:, :-d]], 1)
+    dp_del = np.concatenate([np.repeat(dp[:, :1], d, 1), dp[:, :-d]], 1)
+    s = np.where(cur_del >= 0, 1.0, -1.0)
+    v = KV_IN_S_PER_MA * s * np.maximum(0, np.abs(cur_del) - 0.2) * np.sqrt(np.maximum(0, 1 - s * dp_del / 2900))
+    lvdt = 0.3 + np.cumsum(v, axis=1) * FRAME_PERIOD_S  # in
+    r = valve_velocity_residual_in_s(lvdt, cur, dp)
+    assert r.shape == (2, 400) and r.dtype == np.float32
+    assert np.abs(r[:, 2:-2]).max() < 0.02 * np.abs(v).max()  # the model explains the flight (finite differences)
+    # an LVDT failure on lane 1: 0.01 in at 5 Hz on its reading
+    r_lvdt = valve_velocity_residual_in_s(lvdt + np.array([[0.01], [0.0]]) * np.sin(2 * np.pi * 5 * t), cur, dp)
+    amp = np.abs(r_lvdt[:, 2:-2] - r[:, 2:-2]).max(axis=1)
+    assert amp[0] > 0.25 and amp[1] < 1e-6  # 2 pi 5 x 0.01 = 0.31 in/s on lane 1 only
+    # a current failure on lane 2: the ram did not follow 1 mA more current
+    r_cur = valve_velocity_residual_in_s(lvdt, cur + np.array([[0.0], [1.0]]), dp)
+    assert np.abs(r_cur[0, 2:-2] - r[0, 2:-2]).max() < 1e-6 and np.abs(r_cur[1, 10:-2] - r[1, 10:-2]).min() > 0.4
+
+
+def test_channel_sets_are_checked_by_name():
+    """A card names its channel set; an unknown set or a channel count that is not the set's is refused
+    naming the allowed sets, and fine-tuning (torch inputs of the base set only) refuses the others."""
+    arch = {"window_frames": 125, "channels": [8] * 5, "strides": [2, 2, 2, 2, 1], "kernel": 5, "hidden": 8}
+    assert check_architecture(dict(arch), "x") and n_channels("base") == 13 and n_channels("valve_residual") == 15
+    with pytest.raises(ValueError, match="channel_set must be one of"):
+        check_architecture({**arch, "channel_set": "spectra"}, "x")
+    with pytest.raises(ValueError, match="15"):
+        check_architecture({**arch, "channel_set": "valve_residual", "input_channels": 13}, "x")
+    with pytest.raises(ValueError, match="channel_set must be one of"):
+        input_channels(np.zeros((125, 9)), "spectra")
+    with pytest.raises(ValueError, match="channels"):
+        mirror_channels(np.zeros((2, 14, 5)))
+    net, a = D.build_network(125, channel_set="valve_residual")
+    with pytest.raises(ValueError, match="input channels"):  # weights of 15 channels read as the base set
+        CNNWeights(net.export(), tuple(a["strides"]))
+
+
+def test_finetune_refuses_a_detector_of_another_channel_set(tmp_path):
+    from train.finetune import load_detector
+    net, arch = D.build_network(125, channel_set="valve_residual")
+    D.write_detector(str(tmp_path / "vr"), net.export(), arch, DecisionRule(0.9, 2), {"name": "vr"})
+    assert LearnedMonitor(str(tmp_path / "vr")).nets.members[0][1]["channel_set"] == "valve_residual"
+    with pytest.raises(ValueError, match="valve_residual"):
+        load_detector(str(tmp_path / "vr"))

@@ -31,8 +31,8 @@ from hydro_env.config import EnvConfig
 from hydro_env.env_core import FEATURE_SCALE, PlantBatch
 from hydro_env.outcome import flight_outcome
 from hydro_env.scenarios import OMF_KINDS, Scenario, ScenarioGenerator
-from monitors.learned import (CLIP, N_CHANNELS, CNNWeights, DecisionRule, DetectorNets, first_action,
-                              input_channels, mirror_channels)
+from monitors.learned import (CLIP, DEFAULT_CHANNEL_SET, CNNWeights, DecisionRule, DetectorNets, arch_channels,
+                              first_action, input_channels, mirror_channels, n_channels)
 
 DECISION_FRAMES = 10
 FRAME_S = 0.002
@@ -210,9 +210,10 @@ def windows(fl: Flights, idx_f: np.ndarray, end: np.ndarray, window_frames: int)
 # ------------------------------------------------------------------ the network
 STRIDES, KERNEL = (2, 2, 2, 2, 1), 5  # the convolutions' strides and kernel (frames)
 def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=STRIDES, k: int = KERNEL,
-                  hidden: int = 64):
+                  hidden: int = 64, channel_set: str = DEFAULT_CHANNEL_SET):
     import torch
     from torch import nn
+    n_in = n_channels(channel_set)
     t = int(window_frames)
     for s in strides:
         t = (t - k) // s + 1
@@ -223,7 +224,7 @@ def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=STR
     class TemporalCNN(nn.Module):
         def __init__(self):
             super().__init__()
-            layers, c_in = [], N_CHANNELS
+            layers, c_in = [], n_in
             for j, (c, s) in enumerate(zip(channels, strides)):
                 layers.append(nn.Conv1d(c_in, c, k, stride=s))
                 c_in = c
@@ -254,7 +255,9 @@ def build_network(window_frames: int, channels=(24, 32, 48, 48, 64), strides=STR
 
     net = TemporalCNN()
     arch = {"window_frames": int(window_frames), "channels": list(channels), "strides": list(strides), "kernel": k,
-            "hidden": hidden, "symmetrize": True, "input_channels": N_CHANNELS, "clip": CLIP}
+            "hidden": hidden, "symmetrize": True, "input_channels": n_in, "clip": CLIP}
+    if channel_set != DEFAULT_CHANNEL_SET:  # a base-set card names none (the cards written before the sets)
+        arch["channel_set"] = channel_set
     return net, arch
 
 
@@ -279,6 +282,7 @@ class TrainConfig:
     seed: int = 0
     torch_threads: int = 2
     mirror_augment: bool = True  # lane-mirror half of every batch
+    channel_set: str = DEFAULT_CHANNEL_SET  # the network's inputs (monitors.learned.CHANNEL_SETS)
 
 
 def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None = None,
@@ -290,7 +294,8 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
     rng = np.random.default_rng(cfg.seed)
-    net, arch = start if start is not None else build_network(cfg.window_frames)
+    net, arch = start if start is not None else build_network(cfg.window_frames, channel_set=cfg.channel_set)
+    channel_set = arch_channels(arch)[0]
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
     steps = labels.shape[1]
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
@@ -310,7 +315,7 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
             g["lr"] = cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * frac))
         pick = valid[rng.integers(0, len(valid), cfg.batch_size)]
         f, s = pick[:, 0], pick[:, 1]
-        x = input_channels(windows(fl, f, ends[s], cfg.window_frames))
+        x = input_channels(windows(fl, f, ends[s], cfg.window_frames), channel_set)
         if not np.isfinite(x).all():
             raise ValueError("train_network: a training window holds a non-finite value (a diverged flight?)")
         y = labels[f, s].copy()
@@ -343,7 +348,7 @@ def validation_metrics(net, arch, fl: Flights, labels: np.ndarray, n: int = 4096
     ends = 1 + DECISION_FRAMES * np.arange(1, labels.shape[1] + 1)
     valid = np.argwhere(labels >= 0)
     pick = valid[rng.integers(0, len(valid), n)]
-    x = input_channels(windows(fl, pick[:, 0], ends[pick[:, 1]], arch["window_frames"]))
+    x = input_channels(windows(fl, pick[:, 0], ends[pick[:, 1]], arch["window_frames"]), arch_channels(arch)[0])
     y = labels[pick[:, 0], pick[:, 1]]
     with torch.no_grad():
         z = net(torch.from_numpy(x)).numpy()
@@ -361,7 +366,8 @@ def as_nets(weights, arch: dict | None = None) -> DetectorNets:
         return weights
     if arch is None:
         raise ValueError("as_nets: one network's weights need its architecture")
-    w = weights if isinstance(weights, CNNWeights) else CNNWeights(weights, tuple(arch["strides"]))
+    w = weights if isinstance(weights, CNNWeights) else CNNWeights(weights, tuple(arch["strides"]),
+                                                                   input_channels=arch_channels(arch)[1])
     return DetectorNets([(w, arch)])
 
 

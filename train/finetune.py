@@ -41,7 +41,7 @@ from hydro_env.checks import integer, number
 from hydro_env.config import RewardConfig
 from hydro_env.env_core import FEATURE_SCALE, FEATURES
 from monitors.base import MODE
-from monitors.learned import CLIP, MIRROR, MIRROR_SIGN, channel_list, load_nets
+from monitors.learned import CLIP, DEFAULT_CHANNEL_SET, MIRROR, MIRROR_SIGN, arch_channels, channel_list, load_nets
 
 from . import detector as D
 from .model_io import versions
@@ -60,6 +60,9 @@ def load_detector(path: str, what: str = "--init") -> tuple[dict, dict, dict]:
         raise ValueError(f"{what} {path!r} is an ensemble of {len(nets.members)} networks; fine-tuning takes one "
                          f"network: give one of its members (their folders are in the card's 'members')")
     w, arch = nets.members[0]
+    if arch_channels(arch)[0] != DEFAULT_CHANNEL_SET:
+        raise ValueError(f"{what} {path!r} takes the {arch_channels(arch)[0]!r} channel set; fine-tuning's torch "
+                         f"inputs (torch_input_channels) make the {DEFAULT_CHANNEL_SET!r} set only")
     if not arch.get("symmetrize", True):
         raise ValueError(f"{what} {path!r}: the detector is not lane-mirror symmetrised; fine-tuning keeps the "
                          f"policy lane-equivariant and needs symmetrize = true")

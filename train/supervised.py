@@ -25,7 +25,7 @@ from evaluate.benchmark.stress import FAMILY_SUITES, family_scenarios
 from evaluate.benchmark.suites import suite_scenarios
 from evaluate.outputs import check_output_dir
 from hydro_env.env_core import FEATURE_SCALE
-from monitors.learned import CNNWeights
+from monitors.learned import CHANNEL_SETS
 from monitors.registry import make_monitor
 
 from . import detector as D
@@ -154,7 +154,7 @@ def choose_rule(traces, tune_fl: D.Flights, log=print):
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
         tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
-        mixture: str = "standard", tuning_suites=DEFAULT_TUNING_SUITES, log=print) -> str:
+        mixture: str = "standard", tuning_suites=DEFAULT_TUNING_SUITES, channel_set: str = "base", log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -168,6 +168,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--mixture must be one of {list(D.TRAINING_MIXTURES)}, got {mixture!r}")
     if not (isinstance(updates, int) and 1 <= updates <= 10_000_000):
         raise ValueError(f"--updates must be an integer in [1, 10000000], got {updates!r}")
+    if channel_set not in CHANNEL_SETS:
+        raise ValueError(f"--channel-set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
     w_min = D.min_window_frames()
     if not (isinstance(window_frames, int) and w_min <= window_frames <= 5000):
         raise ValueError(f"--window-frames must be an integer in [{w_min}, 5000] (computer frames of 2 ms), "
@@ -205,12 +207,12 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         labels = teacher_labels(train_fl, teacher)
     cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed,
                         window_frames=int(window_frames), mirror_augment=bool(mirror_augment),
-                        max_updates=int(updates))
+                        max_updates=int(updates), channel_set=channel_set)
     log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
     net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
     if algo == "dagger":
         for r in range(dagger_rounds):
-            weights = CNNWeights(net.export(), tuple(arch["strides"]))
+            weights = D.as_nets(net.export(), arch)
             traces = D.probability_traces(weights, arch, train_fl)
             rule, _ = D.tune_rule(traces, train_fl)
             visited = np.full(labels.shape, -1, np.int64)
@@ -260,6 +262,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--window-frames", type=int, default=250, help="frames (2 ms) the network sees (default 250)")
     ap.add_argument("--no-mirror", action="store_true", help="no lane-mirror augmentation (an ablation)")
+    ap.add_argument("--channel-set", default="base", choices=tuple(CHANNEL_SETS),
+                    help="the network's inputs: base (13 channels) or valve_residual (base + each lane's "
+                         "valve-model velocity residual; docs/learned_monitors.md)")
     ap.add_argument("--updates", type=int, default=100_000,
                     help="stop after N optimiser updates even within --minutes (a fixed budget for ablations)")
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
@@ -270,7 +275,7 @@ def main(argv: list[str]) -> int:
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
             ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror,
-            updates=a.updates, mixture=a.mixture, tuning_suites=a.tuning_suites)
+            updates=a.updates, mixture=a.mixture, tuning_suites=a.tuning_suites, channel_set=a.channel_set)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2
