@@ -101,23 +101,27 @@ def test_wide_suite_is_fixed_and_held_out():
         assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
 
 
-def test_second_held_out_draws_are_fixed_and_fresh():
-    """stress_b and wide_b: the stress and wide families again, seeds of their own, sharing no flight
-    with any other suite (tests/test_learned.py: nor with the training mixtures); the refusal of
-    a held-out suite as a tuning suite covers them."""
+@pytest.mark.parametrize("stress_name,wide_name,hashes,healthy", [
+    ("stress_b", "wide_b", ("a12e125623e5b62d", "d17ca63f7c55e4bc"), (1058, 480)),
+    ("stress_c", "wide_c", ("b9a3b90c0243a2a8", "9f6a0dc4430ef8d9"), (1060, 462))])
+def test_later_held_out_draws_are_fixed_and_fresh(stress_name, wide_name, hashes, healthy):
+    """stress_b / wide_b and stress_c / wide_c: the stress and wide families again, seeds of their
+    own, sharing no flight with any other suite (tests/test_learned.py: nor with the training
+    mixtures); the refusal of a held-out suite as a tuning suite covers them."""
     from evaluate.benchmark.stress import family_of
     from train.supervised import check_tuning_suites
-    sb, wb = B.suite_scenarios("stress_b"), B.suite_scenarios("wide_b")
+    sb, wb = B.suite_scenarios(stress_name), B.suite_scenarios(wide_name)
     assert (len(sb), len(wb)) == (1700, 750)
-    assert (B.suite_hash(sb), B.suite_hash(wb)) == ("a12e125623e5b62d", "d17ca63f7c55e4bc")
-    assert sum(s.omf is None for s in sb) == 1058 >= 1000 and sum(s.omf is None for s in wb) == 480
-    assert family_of(sb, "stress_b") == family_of(B.suite_scenarios("stress"))
-    assert family_of(wb, "wide_b") == family_of(B.suite_scenarios("wide"), "wide")
+    assert (B.suite_hash(sb), B.suite_hash(wb)) == hashes
+    assert (sum(s.omf is None for s in sb), sum(s.omf is None for s in wb)) == healthy and healthy[0] >= 1000
+    assert family_of(sb, stress_name) == family_of(B.suite_scenarios("stress"))
+    assert family_of(wb, wide_name) == family_of(B.suite_scenarios("wide"), "wide")
     fp = {s.fingerprint() for s in sb + wb}
     assert len(fp) == len(sb) + len(wb)
-    for name in ("dev", "test", "large", "stress", "stress_dev", "wide", "wide_dev"):
-        assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
-    for name in ("stress_b", "wide_b"):
+    for name in B.SUITES:
+        if name not in (stress_name, wide_name, "smoke", "sweep"):
+            assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
+    for name in (stress_name, wide_name):
         with pytest.raises(ValueError, match="--tuning-suites must be distinct names"):
             check_tuning_suites(f"dev,{name}")
 
