@@ -182,13 +182,16 @@ def tiny_data(tmp_path_factory):
     return str(tmp_path_factory.mktemp("flights"))  # keep-flights flown once, reused by every run below
 
 
-@pytest.mark.parametrize("algo,teacher", [("supervised", None), ("bc", "fusion"), ("dagger", "fusion")])
-def test_training_command_writes_a_loadable_detector(tmp_path, tiny_data, algo, teacher):
+@pytest.mark.parametrize("algo,teacher,channel_set", [("supervised", None, "base"), ("bc", "fusion", "base"),
+                                                     ("dagger", "fusion", "base"),
+                                                     ("supervised", None, "valve_residual")])
+def test_training_command_writes_a_loadable_detector(tmp_path, tiny_data, algo, teacher, channel_set):
     from train.supervised import run
     out = run(algo, str(tmp_path / "det"), teacher=teacher, minutes=0.05, data_scale=0.01, tune_scale=0.01,
-              data=tiny_data, dagger_rounds=1, log=lambda *a: None)
+              data=tiny_data, dagger_rounds=1, channel_set=channel_set, log=lambda *a: None)
     card = json.load(open(os.path.join(out, "detector.json")))
     assert card["algo"] == algo and card["teacher"] == teacher and card["data"]["flights"] >= 9
+    assert card["training"]["channel_set"] == channel_set == card["architecture"].get("channel_set", "base")
     assert card["decision_rule"]["threshold"] > 0 and card["wall_time_s"]["total"] > 0
     m = make_monitor(f"policy:{out}")
     assert isinstance(m, LearnedMonitor)
@@ -210,6 +213,8 @@ def test_training_command_refuses_bad_input(tmp_path):
         run("ppo", str(tmp_path / "s"))
     with pytest.raises(ValueError, match="--mixture must be one of"):
         run("supervised", str(tmp_path / "s"), mixture="huge")
+    with pytest.raises(ValueError, match="--channel-set must be one of"):
+        run("supervised", str(tmp_path / "s"), channel_set="spectra")
     for bad in ("dev,test", "stress", "dev,dev", ""):  # a held-out suite is never a tuning suite
         with pytest.raises(ValueError, match=r"--tuning-suites must be distinct names from \['dev', 'stress_dev', "
                                              r"'wide_dev'\] \(never test"):
