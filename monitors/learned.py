@@ -9,7 +9,10 @@ does. :func:`input_channels` turns a window of physical frames (``monitors.base.
 difference and the commanded current; the surface command (absolute and detrended); and the
 lane-to-lane differences of LVDT, pressure difference and current, each scaled to ~unit size and
 clipped to +-``CLIP``. The lane differences carry the force fight; the per-lane channels, which
-lane's own loop is disturbed.
+lane's own loop is disturbed. That is the ``base`` channel set; ``valve_residual`` adds each lane's
+valve-model velocity residual (``monitors.residual.valve_velocity_residual_in_s``), which tells the
+failed lane from the healthy one where the force fight alone does not (``CHANNEL_SETS``; a
+network's architecture names its set, none meaning ``base``).
 
 Network (``TemporalCNN`` in ``train/detector.py``, the weights exported to ``detector.npz``): a stack
 of valid 1-D convolutions with ReLU, kernel ``k`` and strides ``strides``, then the mean and the max

@@ -222,7 +222,8 @@ def test_training_command_refuses_bad_input(tmp_path):
     assert not os.path.exists(tmp_path / "s") and not os.path.exists(tmp_path / "bc")
 
 
-@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens"])
+@pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens",
+                                  "cnn_omf_valve"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -231,8 +232,12 @@ def test_shipped_detector_card_and_rule(name):
     root = os.path.join(os.path.dirname(__file__), "..", "policies", name)
     m = LearnedMonitor(root)
     card = m.card
-    assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in ("cnn_omf_wide", "cnn_omf_ens")
-                                             else ["dev", "stress_dev"])
+    assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
+        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve") else ["dev", "stress_dev"])
+    if name == "cnn_omf_valve":  # three seeds of the wide recipe on the valve_residual channel set
+        assert len(m.nets.members) == 3 and [c["seed"] for c in card["members"]] == [0, 1, 2]
+        assert all(a["channel_set"] == "valve_residual" and a["input_channels"] == 15 for _w, a in m.nets.members)
+        assert all(c["command"][c["command"].index("--channel-set") + 1] == "valve_residual" for c in card["members"])
     if name == "cnn_omf_ens":  # three seeds of the wide recipe, each member's origin in the card
         assert len(m.nets.members) == 3 and [c["seed"] for c in card["members"]] == [0, 1, 2]
         assert all(c["command"][c["command"].index("--mixture") + 1] == "wide" for c in card["members"])
