@@ -507,7 +507,7 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     from evaluate.benchmark.suites import suite_hash
     root = os.path.join(os.path.dirname(__file__), "..", "policies")
     checked = 0
-    for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh")):
+    for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh"), ("cnn_omf_valve", None)):
         ev = json.load(open(os.path.join(root, name, "eval.json")))
         for suite, s in (ev[key] if key else ev)["suites"].items():
             sc = suite_scenarios(suite)
@@ -517,7 +517,7 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 assert r["saveable_damaging_detected"] <= min(r["damaging_detected"], r["saveable_damaging_total"])
                 assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
                 checked += 1
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2  # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
