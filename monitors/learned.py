@@ -53,20 +53,42 @@ MIRROR_SIGN = np.array([1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1, -1, -1], dtype=np.floa
 # "valve_residual" adds, per lane, the on-board valve model's velocity residual
 # (monitors.residual.valve_velocity_residual_in_s) over 0.25 in/s
 VALVE_RESIDUAL_SCALE_IN_S = 0.25
+
+
+def _valve_residual_channels(w: np.ndarray) -> list:
+    """The two channels ``valve_residual`` adds to the base set, of a (..., T, 9) float32 window."""
+    return [valve_velocity_residual_in_s(w[..., LVDT[j]], w[..., CURRENT[j]], w[..., DELTA_P[j]])
+            / VALVE_RESIDUAL_SCALE_IN_S for j in (0, 1)]
+
+
+# each set: its channel names, its lane mirror (as MIRROR / MIRROR_SIGN) and the channels it adds to
+# the base set's (None: none)
 CHANNEL_SETS = {
-    "base": {"names": CHANNEL_NAMES, "mirror": MIRROR, "sign": MIRROR_SIGN},
+    "base": {"names": CHANNEL_NAMES, "mirror": MIRROR, "sign": MIRROR_SIGN, "extra": None},
     "valve_residual": {"names": CHANNEL_NAMES + ("valve_residual_1", "valve_residual_2"),
                        "mirror": np.concatenate([MIRROR, [14, 13]]),
-                       "sign": np.concatenate([MIRROR_SIGN, np.ones(2, np.float32)])},
+                       "sign": np.concatenate([MIRROR_SIGN, np.ones(2, np.float32)]),
+                       "extra": _valve_residual_channels},
 }
 DEFAULT_CHANNEL_SET = "base"  # what a detector whose architecture names none takes
 
 
-def n_channels(channel_set: str = DEFAULT_CHANNEL_SET) -> int:
-    """The number of input channels of ``channel_set`` (ValueError naming the allowed sets otherwise)."""
+def _channel_set(channel_set: str) -> dict:
+    """The entry of ``CHANNEL_SETS`` named ``channel_set`` (ValueError naming the allowed sets otherwise)."""
     if channel_set not in CHANNEL_SETS:
         raise ValueError(f"channel_set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
-    return len(CHANNEL_SETS[channel_set]["names"])
+    return CHANNEL_SETS[channel_set]
+
+
+def n_channels(channel_set: str = DEFAULT_CHANNEL_SET) -> int:
+    """The number of input channels of ``channel_set`` (ValueError naming the allowed sets otherwise)."""
+    return len(_channel_set(channel_set)["names"])
+
+
+def arch_channels(arch: dict) -> tuple[str, int]:
+    """(channel set, number of input channels) of a network architecture (none named: the base set)."""
+    channel_set = arch.get("channel_set", DEFAULT_CHANNEL_SET)
+    return channel_set, n_channels(channel_set)
 
 
 def channel_list(w, detrend) -> list:
@@ -84,12 +106,11 @@ def channel_list(w, detrend) -> list:
 def input_channels(window: np.ndarray, channel_set: str = DEFAULT_CHANNEL_SET) -> np.ndarray:
     """(C, T) float32 network input of ``channel_set`` (C = ``n_channels(channel_set)``) from a (T, 9)
     window of physical frames, or a batch (B, C, T) from (B, T, 9)."""
-    n_channels(channel_set)
+    extra = _channel_set(channel_set)["extra"]
     w = np.asarray(window, dtype=np.float32)
     chans = channel_list(w, lambda x: x - x.mean(axis=-1, keepdims=True))
-    if channel_set == "valve_residual":
-        chans += [valve_velocity_residual_in_s(w[..., LVDT[j]], w[..., CURRENT[j]], w[..., DELTA_P[j]])
-                  / VALVE_RESIDUAL_SCALE_IN_S for j in (0, 1)]
+    if extra is not None:
+        chans += extra(w)
     return np.clip(np.stack(chans, axis=-2), -CLIP, CLIP)
 
 
@@ -180,20 +201,14 @@ def check_architecture(arch, what: str) -> dict:
     channels and clip of this code); ValueError naming ``what`` otherwise."""
     if not isinstance(arch, dict) or any(k not in arch for k in ARCH_KEYS):
         raise ValueError(f"{what}: no architecture with {list(ARCH_KEYS)}")
-    channel_set = arch.get("channel_set", DEFAULT_CHANNEL_SET)
-    if channel_set not in CHANNEL_SETS:
-        raise ValueError(f"{what}: channel_set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
-    n = n_channels(channel_set)
+    try:
+        channel_set, n = arch_channels(arch)
+    except ValueError as exc:
+        raise ValueError(f"{what}: {exc}") from None
     if int(arch.get("input_channels", n)) != n or float(arch.get("clip", CLIP)) != CLIP:
         raise ValueError(f"{what}: the network takes {arch.get('input_channels')} channels clipped at "
                          f"{arch.get('clip')}; this code makes {n} ({channel_set!r}) clipped at {CLIP}")
     return arch
-
-
-def arch_channels(arch: dict) -> tuple[str, int]:
-    """(channel set, number of input channels) of a network architecture."""
-    channel_set = arch.get("channel_set", DEFAULT_CHANNEL_SET)
-    return channel_set, n_channels(channel_set)
 
 
 class DetectorNets:

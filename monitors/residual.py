@@ -32,7 +32,8 @@ current its own position loop commands (``i * dP < 0`` with ``|i| > current_chec
 current failure (or a broken feedback spring) and is passivated.
 
 This module also holds the small helpers the other built-in monitors share: the nominal kinematics
-:func:`ram_command_in`, the block filters :class:`SOSFilter` and the model :class:`ValveModel`.
+:func:`ram_command_in`, the block filters :class:`SOSFilter`, the model :class:`ValveModel` and its
+stateless velocity form :func:`valve_velocity_residual_in_s` (the learned detectors' valve-residual channels).
 """
 from __future__ import annotations
 

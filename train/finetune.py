@@ -60,8 +60,9 @@ def load_detector(path: str, what: str = "--init") -> tuple[dict, dict, dict]:
         raise ValueError(f"{what} {path!r} is an ensemble of {len(nets.members)} networks; fine-tuning takes one "
                          f"network: give one of its members (their folders are in the card's 'members')")
     w, arch = nets.members[0]
-    if arch_channels(arch)[0] != DEFAULT_CHANNEL_SET:
-        raise ValueError(f"{what} {path!r} takes the {arch_channels(arch)[0]!r} channel set; fine-tuning's torch "
+    channel_set = arch_channels(arch)[0]
+    if channel_set != DEFAULT_CHANNEL_SET:
+        raise ValueError(f"{what} {path!r} takes the {channel_set!r} channel set; fine-tuning's torch "
                          f"inputs (torch_input_channels) make the {DEFAULT_CHANNEL_SET!r} set only")
     if not arch.get("symmetrize", True):
         raise ValueError(f"{what} {path!r}: the detector is not lane-mirror symmetrised; fine-tuning keeps the "
