@@ -103,11 +103,12 @@ def test_wide_suite_is_fixed_and_held_out():
 
 @pytest.mark.parametrize("stress_name,wide_name,hashes,healthy", [
     ("stress_b", "wide_b", ("a12e125623e5b62d", "d17ca63f7c55e4bc"), (1058, 480)),
-    ("stress_c", "wide_c", ("b9a3b90c0243a2a8", "9f6a0dc4430ef8d9"), (1060, 462))])
+    ("stress_c", "wide_c", ("b9a3b90c0243a2a8", "9f6a0dc4430ef8d9"), (1060, 462)),
+    ("stress_d", "wide_d", ("69a63e0e356c63cf", "08b0f7fe6cbb62c1"), (1056, 469))])
 def test_later_held_out_draws_are_fixed_and_fresh(stress_name, wide_name, hashes, healthy):
-    """stress_b / wide_b and stress_c / wide_c: the stress and wide families again, seeds of their
-    own, sharing no flight with any other suite (tests/test_learned.py: nor with the training
-    mixtures); the refusal of a held-out suite as a tuning suite covers them."""
+    """stress_b / wide_b, stress_c / wide_c and stress_d / wide_d: the stress and wide families
+    again, seeds of their own, sharing no flight with any other suite (tests/test_learned.py: nor
+    with the training mixtures); the refusal of a held-out suite as a tuning suite covers them."""
     from evaluate.benchmark.stress import family_of
     from train.supervised import check_tuning_suites
     sb, wb = B.suite_scenarios(stress_name), B.suite_scenarios(wide_name)
