@@ -22,7 +22,11 @@ mirror (lanes swapped in the input, classes 1 and 2 swapped in the output), so t
 judged by the same function.
 
 Ensembles (``DetectorNets``): a detector may hold several such networks (``python -m train --algo
-ensemble``); its probabilities are their mean, each member on its own window.
+ensemble``); its probabilities are their mean, each member on its own window. A *gated* detector
+(``python -m train --algo gated``) splits its networks into an isolator and a gate: the lane
+probabilities are the isolator's mean, each capped by the gate's mean probability that some lane has
+failed (``DetectorNets.gated``), so it passivates only where both agree that there is an OMF and the
+isolator names the lane.
 
 Decision rule (``DecisionRule``): passivate lane k once P(lane k) >= ``threshold`` for
 ``persistence`` consecutive decision steps, the same lane each time; at most once per flight
@@ -211,6 +215,23 @@ def check_architecture(arch, what: str) -> dict:
     return arch
 
 
+GATING_ROLES = ("isolator", "gate")
+
+
+def check_gating(gating, n_members: int) -> dict | None:
+    """``gating`` (None, or {"isolator": [member indices], "gate": [member indices]}: two non-empty
+    lists that split ``range(n_members)``) as a plain dict; ValueError naming ``gating`` otherwise."""
+    if gating is None:
+        return None
+    ok = isinstance(gating, dict) and set(gating) == set(GATING_ROLES) and all(
+        isinstance(gating[r], list) and gating[r] and all(isinstance(j, int) and not isinstance(j, bool)
+                                                          for j in gating[r]) for r in GATING_ROLES)
+    if not ok or sorted(gating["isolator"] + gating["gate"]) != list(range(n_members)):
+        raise ValueError(f"gating must be {{'isolator': [...], 'gate': [...]}}: two non-empty lists of member "
+                         f"indices that split 0..{n_members - 1} between them, got {gating!r}")
+    return {r: [int(j) for j in gating[r]] for r in GATING_ROLES}
+
+
 class DetectorNets:
     """A detector's networks: one, or an ensemble of several whose class probabilities are averaged.
 
@@ -220,25 +241,53 @@ class DetectorNets:
     its members disagree: the mean softens a lane one member alone would have declared.
     """
 
-    def __init__(self, members: list[tuple[CNNWeights, dict]]):
+    def __init__(self, members: list[tuple[CNNWeights, dict]], gating: dict | None = None):
         if not members:
             raise ValueError("DetectorNets: at least one network is needed")
         self.members = [(w, dict(a)) for w, a in members]
         self.window_frames = max(int(a["window_frames"]) for _w, a in self.members)
+        self.gating = check_gating(gating, len(self.members))
 
     @property
     def is_ensemble(self) -> bool:
         return len(self.members) > 1
 
+    @property
+    def is_gated(self) -> bool:
+        return self.gating is not None
+
+    def member_probabilities(self, windows: np.ndarray) -> list:
+        """Each member's (B, 3) class probabilities of (B, T, 9) physical windows, in member order."""
+        return [probabilities(w, input_channels(windows[:, -int(a["window_frames"]):], arch_channels(a)[0]),
+                              bool(a.get("symmetrize", True))) for w, a in self.members]
+
     def probabilities(self, windows: np.ndarray) -> np.ndarray:
         """(B, 3) class probabilities (keep, lane 1, lane 2) of (B, T, 9) physical windows, T >= ``window_frames``."""
-        return self.mean([probabilities(w, input_channels(windows[:, -int(a["window_frames"]):], arch_channels(a)[0]),
-                                        bool(a.get("symmetrize", True))) for w, a in self.members])
+        return self.combine(self.member_probabilities(windows))
+
+    def combine(self, member_probabilities: list) -> np.ndarray:
+        """The detector's probabilities from its members' (in member order): their mean, or for a gated
+        detector :meth:`gated` of the isolator's and the gate's means. The one definition: the monitor
+        and the offline traces of ``train.ensemble`` both combine through here."""
+        if self.gating is None:
+            return self.mean(member_probabilities)
+        return self.gated(self.mean([member_probabilities[j] for j in self.gating["isolator"]]),
+                          self.mean([member_probabilities[j] for j in self.gating["gate"]]))
+
+    @staticmethod
+    def gated(p_isolator: np.ndarray, p_gate: np.ndarray) -> np.ndarray:
+        """(..., 3) probabilities of a gated detector: P(lane k) = min(isolator's P(lane k), 1 - gate's
+        P(keep)), k = 1, 2, and P(keep) the rest (>= 0, since the two lanes' sum is at most the
+        isolator's). The rule's threshold then holds only where the gate, too, is that sure of an OMF in
+        some lane; the lane is the isolator's alone."""
+        cap = 1.0 - p_gate[..., 0]
+        lanes = np.minimum(p_isolator[..., 1:3], cap[..., None])
+        return np.concatenate([1.0 - lanes.sum(axis=-1, keepdims=True), lanes], axis=-1)
 
     @staticmethod
     def mean(member_probabilities: list) -> np.ndarray:
-        """The ensemble's probabilities from its members', in member order (the one definition: the
-        monitor and the offline traces of ``train.ensemble`` both average through here)."""
+        """The mean of several networks' probabilities, in member order (an ensemble's; a gated
+        detector's isolator's and gate's)."""
         out = member_probabilities[0]
         for p in member_probabilities[1:]:
             out = out + p
@@ -260,7 +309,8 @@ class DetectorNets:
         if not self.is_ensemble:
             return {"architecture": self.members[0][1]}
         cards = member_cards or [{} for _ in self.members]
-        return {"members": [{**c, "architecture": a} for c, (_w, a) in zip(cards, self.members)]}
+        out = {"members": [{**c, "architecture": a} for c, (_w, a) in zip(cards, self.members)]}
+        return {**out, "gating": self.gating} if self.gating is not None else out
 
     @staticmethod
     def from_card(card: dict, arrays: dict, what: str = "detector") -> "DetectorNets":
@@ -277,7 +327,10 @@ class DetectorNets:
                 sub = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}
                 out.append((CNNWeights(sub, tuple(arch["strides"]), f"{what}: members[{j}]", arch_channels(arch)[1]),
                             arch))
-            return DetectorNets(out)
+            try:
+                return DetectorNets(out, card.get("gating"))
+            except ValueError as exc:
+                raise ValueError(f"{what}: {exc}") from None
         arch = check_architecture(card.get("architecture"), what)
         return DetectorNets([(CNNWeights(arrays, tuple(arch["strides"]), what, arch_channels(arch)[1]), arch)])
 

@@ -12,7 +12,8 @@ from evaluate.benchmark.suites import suite_scenarios
 from monitors.registry import make_monitor
 from hydro_env.env import ElevatorOMFEnv
 from monitors.learned import (DecisionRule, LearnedMonitor, CNNWeights, check_architecture, first_action,
-                              input_channels, is_detector, mirror_channels, n_channels, probabilities)
+                              input_channels, is_detector, mirror_channels, n_channels, probabilities,
+                              RuleState)
 from monitors.residual import KV_IN_S_PER_MA, valve_velocity_residual_in_s
 
 torch = pytest.importorskip("torch")
@@ -499,6 +500,73 @@ def test_ensemble_refuses_bad_input_before_any_work(tmp_path, two_detectors):
         DetectorNets.from_card({"members": [{"architecture": LearnedMonitor(a).nets.members[0][1]}]}, arrays)
     with pytest.raises(ValueError, match=r"lack \['out.bias'\]"):
         CNNWeights({k: v for k, v in arrays.items() if k != "out.bias"}, (2, 2, 2, 2, 1))
+
+
+def test_gated_probabilities_cap_the_isolators_lanes_by_the_gate():
+    """DetectorNets.gated: each lane is the isolator's, capped by the gate's P(OMF); the lane never
+    comes from the gate; the result is a distribution."""
+    from monitors.learned import DetectorNets
+    iso = np.array([[0.05, 0.95, 0.00], [0.05, 0.95, 0.00], [0.50, 0.10, 0.40], [1.0, 0.0, 0.0]])
+    gate = np.array([[0.01, 0.00, 0.99], [0.70, 0.20, 0.10], [0.00, 0.50, 0.50], [0.0, 1.0, 0.0]])
+    g = DetectorNets.gated(iso, gate)
+    np.testing.assert_allclose(g[:, 1:], [[0.95, 0.0], [0.30, 0.0], [0.10, 0.40], [0.0, 0.0]])
+    np.testing.assert_allclose(g.sum(axis=1), 1.0)
+    assert (g >= 0).all()
+    # the rule fires on row 0 (both sure, the isolator's lane 1 although the gate says lane 2), never on row 1
+    assert RuleState(DecisionRule(0.9, 1)).update(g[0]) == 1 and RuleState(DecisionRule(0.9, 1)).update(g[1]) == 0
+
+
+def test_gated_detector_is_its_isolator_capped_by_its_gate(tmp_path, flights, tiny_data, two_detectors):
+    """`--algo gated`: one folder with both roles' networks and ``gating`` in the card; in the env the
+    monitor outputs the replayed gated trace; retune keeps the gating; the ensemble tool refuses a
+    gated member; bad roles are refused before any work, naming the option."""
+    from monitors.learned import DetectorNets
+    from train.__main__ import main
+    from train.ensemble import run, run_gated
+    from train.retune import run as retune
+    sc, fl = flights
+    a, b0 = two_detectors
+    nb = LearnedMonitor(b0).nets  # the gate: b leaning to keep, so that its cap binds on the isolator
+    arrays_b = {**nb.arrays(), "out.bias": nb.arrays()["out.bias"] + np.array([1.5, 0.0, 0.0], np.float32)}
+    b = str(tmp_path / "gate")
+    D.write_detector(b, arrays_b, nb.members[0][1], DecisionRule(0.9, 1), {"name": "gate"})
+    out = run_gated(a, b, str(tmp_path / "g"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    m = LearnedMonitor(out)
+    assert m.nets.is_gated and m.nets.gating == {"isolator": [0], "gate": [1]}
+    assert m.card["algo"] == "gated" and [c["role"] for c in m.card["members"]] == ["isolator", "gate"]
+    assert set(m.card["near_misses_by_role_on_tuning_suites"]) == {"isolator", "gate"}
+    assert D.select_rule(json.load(open(os.path.join(out, "rule_table.json")))) == m.rule
+    ta = D.probability_traces(LearnedMonitor(a).nets, None, fl)
+    tb = D.probability_traces(LearnedMonitor(b).nets, None, fl)
+    tg = D.probability_traces(m.nets, None, fl)
+    np.testing.assert_allclose(tg, DetectorNets.gated(ta, tb), atol=1e-6)
+    assert np.abs(tg - ta).max() > 1e-2 and np.abs(tg - 0.5 * (ta + tb)).max() > 1e-2  # neither the isolator nor the mean
+    k = 1
+    env = ElevatorOMFEnv()
+    obs, _ = env.reset(options={"scenario": sc[k]})
+    m.reset(sc[k].seed)
+    m.probabilities(obs)
+    got = []
+    for _ in range(40):
+        obs, _r, _t, _tr, _i = env.step(0)
+        got.append(m.probabilities(obs))
+    np.testing.assert_allclose(np.array(got), tg[k, :40], atol=1e-6)
+    rt = retune(out, str(tmp_path / "rt"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    assert LearnedMonitor(rt).nets.gating == m.nets.gating
+    with pytest.raises(ValueError, match="--members: .* is a gated detector"):
+        run(f"{out},{a}", str(tmp_path / "e"))
+    with pytest.raises(ValueError, match="--isolator and --gate must name different detectors"):
+        run_gated(a, a, str(tmp_path / "x"))
+    with pytest.raises(ValueError, match="--gate must be 1 to 16 distinct detector folders"):
+        run_gated(a, "", str(tmp_path / "x"))
+    with pytest.raises(ValueError, match="--isolator: .* is a gated detector"):
+        run_gated(out, b, str(tmp_path / "x"))
+    assert not os.path.exists(tmp_path / "x") and not os.path.exists(tmp_path / "e")
+    assert main(["--algo", "gated", "--isolator", a, "--gate", a, "--out", str(tmp_path / "x")]) == 2
+    arrays = m.nets.arrays()
+    for bad in ({"isolator": [0], "gate": [0]}, {"isolator": [0, 1], "gate": []}, {"isolator": [0]}, [0, 1]):
+        with pytest.raises(ValueError, match="gating must be"):
+            DetectorNets.from_card({**m.card, "gating": bad}, arrays)
 
 
 def test_recorded_evaluations_are_of_the_suites_as_they_are():

@@ -15,6 +15,16 @@ member's weights in one ``detector.npz`` (keys ``member<j>.``), and the card hol
 card says of its origin, the ensemble's and each member's near misses on the tuning flights
 (``train.detector.near_misses``), the command and the wall time. The monitor
 (``monitors.learned.LearnedMonitor``) runs it like any detector.
+
+``python -m train --algo gated --isolator A[,...] --gate B[,...] --tuning-suites ... --out DIR``: a gated
+detector (``monitors.learned.DetectorNets.gated``). The isolator's networks name the lane, the
+gate's must agree that some lane has failed: P(lane k) = min(isolator's P(lane k), 1 - gate's
+P(keep)). Why: two ensembles trained apart err on different flights. ``cnn_omf_ens`` (the base
+channels) is rarely near-sure on a healthy flight but sometimes sure of the wrong lane;
+``cnn_omf_valve`` (with the valve-model residual) is rarely sure of the wrong lane but more often
+near-sure on a healthy flight. The cap asks each for what it is good at. The rule is chosen as for
+an ensemble, on the tuning flights only; the card keeps each member's role and near misses, and
+the isolator's and the gate's own.
 """
 from __future__ import annotations
 
@@ -34,22 +44,26 @@ MEMBER_CARD_KEYS = ("name", "algo", "teacher", "seed", "init", "decision_rule", 
                     "retuned_from")
 
 
-def member_list(members) -> list[str]:
-    """``members`` (a comma-separated string or a sequence of folders) as a list of 2 to ``MAX_MEMBERS``
-    distinct detector folders; ValueError naming ``--members`` otherwise."""
+def member_list(members, option: str = "--members", least: int = 2) -> list[str]:
+    """``members`` (a comma-separated string or a sequence of folders) as a list of ``least`` to
+    ``MAX_MEMBERS`` distinct detector folders; ValueError naming ``option`` otherwise."""
     names = [x.strip() for x in members.split(",")] if isinstance(members, str) else list(members or [])
     real = [os.path.realpath(x) for x in names if isinstance(x, str) and x]
-    if len(real) != len(names) or not 2 <= len(names) <= MAX_MEMBERS or len(set(real)) != len(real):
-        raise ValueError(f"--members must be 2 to {MAX_MEMBERS} distinct detector folders, comma-separated, "
+    if len(real) != len(names) or not least <= len(names) <= MAX_MEMBERS or len(set(real)) != len(real):
+        raise ValueError(f"{option} must be {least} to {MAX_MEMBERS} distinct detector folders, comma-separated, "
                          f"got {names!r}")
     return names
 
 
-def load_members(members) -> tuple[DetectorNets, list[dict]]:
-    """The members' networks as one ``DetectorNets`` and, per network, what its card says of it."""
+def load_members(members, option: str = "--members", least: int = 2) -> tuple[DetectorNets, list[dict]]:
+    """The members' networks as one ``DetectorNets`` and, per network, what its card says of it (a
+    gated detector is refused: its networks are not an ensemble's)."""
     nets, cards = [], []
-    for path in member_list(members):
-        n, card = load_nets(path, "--members")
+    for path in member_list(members, option, least):
+        n, card = load_nets(path, option)
+        if n.is_gated:
+            raise ValueError(f"{option}: {path!r} is a gated detector; its networks cannot be averaged with others "
+                             f"(give its isolator and gate detectors instead)")
         own = {k: card[k] for k in MEMBER_CARD_KEYS if k in card}
         if n.is_ensemble:  # flattened: each of its members, with the card it kept of each
             for m, mc in zip(n.members, DetectorNets.member_origins(card)):
@@ -59,8 +73,37 @@ def load_members(members) -> tuple[DetectorNets, list[dict]]:
             nets.append(n.members[0])
             cards.append({**own, "path": os.path.abspath(path)})
     if len(nets) > MAX_MEMBERS:
-        raise ValueError(f"--members: {len(nets)} networks in all; at most {MAX_MEMBERS}")
+        raise ValueError(f"{option}: {len(nets)} networks in all; at most {MAX_MEMBERS}")
     return DetectorNets(nets), cards
+
+
+def _combine_and_write(nets: DetectorNets, member_cards: list[dict], algo: str, out: str, tuning_suites, data,
+                       tune_scale: float, command, log, extra_card=None) -> str:
+    """The rule of ``nets`` (an ensemble or a gated detector) chosen on the tuning flights, and its
+    folder written: each member's trace computed once, for its own near misses and for the
+    combination (``DetectorNets.combine``, the monitor's own). ``extra_card(traces, flights)``: more
+    card fields from the member traces."""
+    t0 = time.perf_counter()
+    log(f"{algo} of {len(nets.members)} networks; decision rule on {' + '.join(tuning_suites)} keep-flights")
+    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
+    traces = []
+    for j, (m, c) in enumerate(zip(nets.members, member_cards)):
+        traces.append(D.probability_traces(DetectorNets([m]), None, tune_fl))
+        c["near_misses_on_tuning_suites"] = D.near_misses(traces[-1], tune_fl)
+        log(f"  member {j} ({c.get('name')}): near misses {c['near_misses_on_tuning_suites']}")
+    rule, table, chosen = choose_rule(nets.combine(traces), tune_fl, log)
+    card = {
+        "name": os.path.basename(os.path.normpath(out)), "algo": algo, "teacher": None, "seed": None,
+        "data": {"tuning_suites": list(tuning_suites), "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
+        "rule_on_tuning_suites": chosen,
+        **(extra_card(traces, tune_fl) if extra_card else {}),
+        "command": command or [],
+        "wall_time_s": {"total": round(time.perf_counter() - t0, 1)},
+        "versions": versions(),
+    }
+    D.write_detector(out, nets, None, rule, card, {"rule_table.json": table}, member_cards)
+    log(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
+    return out
 
 
 def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None, tune_scale: float = 1.0,
@@ -69,26 +112,46 @@ def run(members, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None
     nets, member_cards = load_members(members)  # every argument checked before any work
     tuning_suites = check_tuning_suites(tuning_suites)
     check_detector_outputs(out, data)
-    t0 = time.perf_counter()
-    log(f"ensemble of {len(nets.members)} networks; decision rule on {' + '.join(tuning_suites)} keep-flights")
-    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
-    traces = []  # each member's once: its own near misses, and the ensemble's mean
-    for j, (m, c) in enumerate(zip(nets.members, member_cards)):
-        traces.append(D.probability_traces(DetectorNets([m]), None, tune_fl))
-        c["near_misses_on_tuning_suites"] = D.near_misses(traces[-1], tune_fl)
-        log(f"  member {j} ({c.get('name')}): near misses {c['near_misses_on_tuning_suites']}")
-    rule, table, chosen = choose_rule(DetectorNets.mean(traces), tune_fl, log)
-    card = {
-        "name": os.path.basename(os.path.normpath(out)), "algo": "ensemble", "teacher": None, "seed": None,
-        "data": {"tuning_suites": list(tuning_suites), "tuning_scale": tune_scale, "tuning_flights": len(tune_fl)},
-        "rule_on_tuning_suites": chosen,
-        "command": command or [],
-        "wall_time_s": {"total": round(time.perf_counter() - t0, 1)},
-        "versions": versions(),
-    }
-    D.write_detector(out, nets, None, rule, card, {"rule_table.json": table}, member_cards)
-    log(f"wrote {out}/ in {time.perf_counter() - t0:.0f} s")
-    return out
+    return _combine_and_write(nets, member_cards, "ensemble", out, tuning_suites, data, tune_scale, command, log)
+
+
+def run_gated(isolator, gate, out: str, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None,
+              tune_scale: float = 1.0, command: list[str] | None = None, log=print) -> str:
+    """Write ``out``: the gated detector of ``isolator``'s and ``gate``'s networks (each one detector
+    or several, their networks averaged within the role) with its rule chosen on ``tuning_suites``."""
+    iso, iso_cards = load_members(isolator, "--isolator", 1)  # every argument checked before any work
+    gat, gate_cards = load_members(gate, "--gate", 1)
+    shared = {os.path.realpath(p) for p in member_list(isolator, "--isolator", 1)} & {
+        os.path.realpath(p) for p in member_list(gate, "--gate", 1)}
+    if shared:
+        raise ValueError(f"--isolator and --gate must name different detectors; both name {sorted(shared)}")
+    if len(iso.members) + len(gat.members) > MAX_MEMBERS:
+        raise ValueError(f"--isolator, --gate: {len(iso.members) + len(gat.members)} networks in all; "
+                         f"at most {MAX_MEMBERS}")
+    tuning_suites = check_tuning_suites(tuning_suites)
+    check_detector_outputs(out, data)
+    n_iso = len(iso.members)
+    gating = {"isolator": list(range(n_iso)), "gate": list(range(n_iso, n_iso + len(gat.members)))}
+    nets = DetectorNets(iso.members + gat.members, gating)
+    cards = [{**c, "role": "isolator"} for c in iso_cards] + [{**c, "role": "gate"} for c in gate_cards]
+
+    def role_near_misses(traces, fl):  # the isolator's and the gate's own means
+        return {"near_misses_by_role_on_tuning_suites": {
+            r: D.near_misses(DetectorNets.mean([traces[j] for j in gating[r]]), fl) for r in gating}}
+
+    return _combine_and_write(nets, cards, "gated", out, tuning_suites, data, tune_scale, command, log,
+                              role_near_misses)
+
+
+def main_gated(argv: list[str]) -> int:
+    def arguments(ap):
+        ap.add_argument("--isolator", required=True, metavar="DETECTOR[,...]",
+                        help="the detector folder(s) whose networks' mean names the lane")
+        ap.add_argument("--gate", required=True, metavar="DETECTOR[,...]",
+                        help="the detector folder(s) whose networks' mean P(OMF) caps each lane's probability")
+    return tuning_tool_main(argv, "gated", __doc__, arguments,
+                            lambda a, command: run_gated(a.isolator, a.gate, a.out, a.tuning_suites, a.data,
+                                                         command=command))
 
 
 def main(argv: list[str]) -> int:
