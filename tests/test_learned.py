@@ -224,7 +224,7 @@ def test_training_command_refuses_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens",
-                                  "cnn_omf_valve"])
+                                  "cnn_omf_valve", "cnn_omf_six"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -234,7 +234,13 @@ def test_shipped_detector_card_and_rule(name):
     m = LearnedMonitor(root)
     card = m.card
     assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
-        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve") else ["dev", "stress_dev"])
+        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six") else ["dev", "stress_dev"])
+    if name == "cnn_omf_six":  # cnn_omf_valve's three networks then cnn_omf_ens's, the same weights, averaged
+        assert len(m.nets.members) == 6 and not m.nets.is_gated
+        assert [c["via"] for c in card["members"]] == ["cnn_omf_valve"] * 3 + ["cnn_omf_ens"] * 3
+        parts = [LearnedMonitor(os.path.join(root, "..", p)).nets.members for p in ("cnn_omf_valve", "cnn_omf_ens")]
+        for (w, a), (w0, a0) in zip(m.nets.members, parts[0] + parts[1]):
+            assert a == a0 and all(np.array_equal(w.arrays[k], v) for k, v in w0.arrays.items())
     if name == "cnn_omf_valve":  # three seeds of the wide recipe on the valve_residual channel set
         assert len(m.nets.members) == 3 and [c["seed"] for c in card["members"]] == [0, 1, 2]
         assert all(a["channel_set"] == "valve_residual" and a["input_channels"] == 15 for _w, a in m.nets.members)
@@ -575,7 +581,8 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     from evaluate.benchmark.suites import suite_hash
     root = os.path.join(os.path.dirname(__file__), "..", "policies")
     checked = 0
-    for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh"), ("cnn_omf_valve", None)):
+    for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh"), ("cnn_omf_valve", None),
+                      ("cnn_omf_six", None)):
         ev = json.load(open(os.path.join(root, name, "eval.json")))
         for suite, s in (ev[key] if key else ev)["suites"].items():
             sc = suite_scenarios(suite)
@@ -585,7 +592,9 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 assert r["saveable_damaging_detected"] <= min(r["damaging_detected"], r["saveable_damaging_total"])
                 assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
                 checked += 1
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2  # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too
+    # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
+    # fusion, cnn_omf_valve and cnn_omf_ens
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
