@@ -420,6 +420,19 @@ def test_near_misses_count_what_the_rule_does_not_see():
     assert m["0.98"] == {"wrong_lane": 1, "healthy": 0, "before_onset": 0}
 
 
+def _flown_probabilities(monitor, scenario, steps: int) -> np.ndarray:
+    """(steps, 3) the monitor's probabilities at each step of ``scenario`` flown in the env, keeping."""
+    env = ElevatorOMFEnv()
+    obs, _ = env.reset(options={"scenario": scenario})
+    monitor.reset(scenario.seed)
+    monitor.probabilities(obs)
+    got = []
+    for _ in range(steps):
+        obs, *_rest = env.step(0)
+        got.append(monitor.probabilities(obs))
+    return np.array(got)
+
+
 @pytest.fixture(scope="module")
 def two_detectors(tmp_path_factory, net_and_weights):
     """Two one-network detectors of different windows (250 and 125 frames)."""
@@ -458,16 +471,8 @@ def test_ensemble_is_the_mean_of_its_members(tmp_path, flights, tiny_data, two_d
     te = D.probability_traces(m.nets, None, fl)
     np.testing.assert_allclose(te, 0.5 * (ta + tb), atol=1e-6)
     assert np.abs(ta - tb).max() > 1e-2  # the members differ: the mean is not either of them
-    k = 1  # flown in the env, the monitor outputs the replayed ensemble trace
-    env = ElevatorOMFEnv()
-    obs, _ = env.reset(options={"scenario": sc[k]})
-    m.reset(sc[k].seed)
-    m.probabilities(obs)
-    got = []
-    for _ in range(40):
-        obs, _r, term, trunc, _i = env.step(0)
-        got.append(m.probabilities(obs))
-    np.testing.assert_allclose(np.array(got), te[k, :40], atol=1e-6)
+    # flown in the env, the monitor outputs the replayed ensemble trace
+    np.testing.assert_allclose(_flown_probabilities(m, sc[1], 40), te[1, :40], atol=1e-6)
     assert fly(LearnedMonitor(out), sc[0])["flight_s"] > 0
     # an ensemble of an ensemble and a detector: three networks, each card kept
     out3 = run([out, a], str(tmp_path / "ens3"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
@@ -547,16 +552,7 @@ def test_gated_detector_is_its_isolator_capped_by_its_gate(tmp_path, flights, ti
     tg = D.probability_traces(m.nets, None, fl)
     np.testing.assert_allclose(tg, DetectorNets.gated(ta, tb), atol=1e-6)
     assert np.abs(tg - ta).max() > 1e-2 and np.abs(tg - 0.5 * (ta + tb)).max() > 1e-2  # neither the isolator nor the mean
-    k = 1
-    env = ElevatorOMFEnv()
-    obs, _ = env.reset(options={"scenario": sc[k]})
-    m.reset(sc[k].seed)
-    m.probabilities(obs)
-    got = []
-    for _ in range(40):
-        obs, _r, _t, _tr, _i = env.step(0)
-        got.append(m.probabilities(obs))
-    np.testing.assert_allclose(np.array(got), tg[k, :40], atol=1e-6)
+    np.testing.assert_allclose(_flown_probabilities(m, sc[1], 40), tg[1, :40], atol=1e-6)
     rt = retune(out, str(tmp_path / "rt"), "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
     assert LearnedMonitor(rt).nets.gating == m.nets.gating
     with pytest.raises(ValueError, match="--members: .* is a gated detector"):

@@ -61,28 +61,37 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
             "replay_row": {k: row[k] for k in keys}, "cases": rows}
 
 
-def main(argv: list[str] | None = None) -> int:
+def suite_analysis_main(argv, prog: str, description: str, add_arguments, compute, lines) -> int:
+    """The command line of an analysis of a suite's keep-flights (``train.cases``,
+    ``train.lane_residual``): ``--suite``, ``--data``, ``--json`` beside the tool's own arguments
+    (``add_arguments(parser)``); the JSON path checked before ``compute(args)`` runs; ``lines(out)``
+    printed one per line; a ValueError printed as the one-line error it is, exit status 2."""
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m train.cases", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("detector", metavar="DETECTOR")
+    ap = argparse.ArgumentParser(prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(ap)
     ap.add_argument("--suite", required=True, help=" | ".join(SUITES))
     ap.add_argument("--data", metavar="DIR", help="cache of the suite's keep-flights (.npz)")
-    ap.add_argument("--json", metavar="FILE")
+    ap.add_argument("--json", metavar="FILE", help="everything, as JSON")
     a = ap.parse_args(argv)
     try:
         if a.json:
             check_output_path(a.json, what="--json")
-        out = cases(a.detector, a.suite, a.data)
+        out = compute(a)
     except ValueError as exc:
-        print(f"python -m train.cases: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(out["replay_row"]))
-    for r in out["cases"]:
-        print(json.dumps(r))
+    for line in lines(out):
+        print(json.dumps(line))
     if a.json:
         atomic_write_json(a.json, out, indent=1)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return suite_analysis_main(argv, "python -m train.cases", __doc__,
+                               lambda ap: ap.add_argument("detector", metavar="DETECTOR"),
+                               lambda a: cases(a.detector, a.suite, a.data),
+                               lambda out: [out["replay_row"], *out["cases"]])
 
 
 if __name__ == "__main__":

@@ -12,18 +12,16 @@ report a held-out suite only once a choice is made.
 """
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
 
 from evaluate.benchmark.suites import SUITES, suite_scenarios
-from evaluate.outputs import atomic_write_json, check_output_path
 from monitors.base import CURRENT, DELTA_P, LVDT
 from monitors.residual import valve_velocity_residual_in_s
 
 from . import detector as D
-from .cases import suite_families
+from .cases import suite_analysis_main, suite_families
 from .supervised import cached_flights
 
 
@@ -84,25 +82,10 @@ def run(suite: str, window_s: float = 0.5, data: str | None = None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
-    ap = argparse.ArgumentParser(prog="python -m train.lane_residual", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", required=True, help=" | ".join(SUITES))
-    ap.add_argument("--window-s", type=float, default=0.5, help="seconds after the onset (default 0.5)")
-    ap.add_argument("--data", metavar="DIR", help="cache of the suite's keep-flights (.npz)")
-    ap.add_argument("--json", metavar="FILE", help="every flight's row and the summary")
-    a = ap.parse_args(argv)
-    try:
-        if a.json:
-            check_output_path(a.json, what="--json")
-        out = run(a.suite, a.window_s, a.data)
-    except ValueError as exc:
-        print(f"python -m train.lane_residual: error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(out["summary"]))
-    if a.json:
-        atomic_write_json(a.json, out, indent=1)
-    return 0
+    return suite_analysis_main(
+        argv, "python -m train.lane_residual", __doc__,
+        lambda ap: ap.add_argument("--window-s", type=float, default=0.5, help="seconds after the onset (default 0.5)"),
+        lambda a: run(a.suite, a.window_s, a.data), lambda out: [out["summary"]])
 
 
 if __name__ == "__main__":
