@@ -31,15 +31,25 @@ def suite_families(suite: str, scenarios: list) -> list[str]:
     return family_of(scenarios, suite) if suite in FAMILY_SUITES else [suite] * len(scenarios)
 
 
+def check_suite(suite: str) -> str:
+    if suite not in SUITES:
+        raise ValueError(f"--suite: unknown suite {suite!r}; allowed: {list(SUITES)}")
+    return suite
+
+
+def suite_keep_flights(suite: str, data: str | None = None) -> tuple[D.Flights, list[str]]:
+    """``suite``'s keep-flights (cached in ``data`` as ``cases_<suite>.npz``) and each flight's family."""
+    scenarios = suite_scenarios(check_suite(suite))
+    fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
+    return fl, suite_families(suite, scenarios)
+
+
 def cases(detector: str, suite: str, data: str | None = None) -> dict:
     """The replay row and the wrong cases of ``detector`` on ``suite``."""
     nets, card = load_nets(detector, "DETECTOR")
-    if suite not in SUITES:
-        raise ValueError(f"--suite: unknown suite {suite!r}; allowed: {list(SUITES)}")
+    check_suite(suite)
     rule = DecisionRule(**card["decision_rule"])
-    scenarios = suite_scenarios(suite)
-    fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
-    family = suite_families(suite, scenarios)
+    fl, family = suite_keep_flights(suite, data)
     traces = D.probability_traces(nets, None, fl)
     dt = D.DECISION_FRAMES * D.FRAME_S
     rows = []

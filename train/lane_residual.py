@@ -16,13 +16,11 @@ import sys
 
 import numpy as np
 
-from evaluate.benchmark.suites import SUITES, suite_scenarios
 from monitors.base import CURRENT, DELTA_P, LVDT
 from monitors.residual import valve_velocity_residual_in_s
 
 from . import detector as D
-from .cases import suite_analysis_main, suite_families
-from .supervised import cached_flights
+from .cases import check_suite, suite_analysis_main, suite_keep_flights
 
 
 def check_window_s(window_s) -> float:
@@ -72,12 +70,10 @@ def summary(rows: list[dict]) -> dict:
 def run(suite: str, window_s: float = 0.5, data: str | None = None) -> dict:
     """The rows and summary of :func:`lane_ratios` on ``suite``'s keep-flights (cached in ``data`` as
     ``python -m train.cases`` caches them)."""
-    if suite not in SUITES:
-        raise ValueError(f"--suite: unknown suite {suite!r}; allowed: {list(SUITES)}")
+    check_suite(suite)
     window_s = check_window_s(window_s)  # every argument checked before any flight
-    scenarios = suite_scenarios(suite)
-    fl = cached_flights(data, f"cases_{suite}", lambda: D.fly_keep(scenarios, family=suite))
-    rows = lane_ratios(fl, window_s, suite_families(suite, scenarios))
+    fl, family = suite_keep_flights(suite, data)
+    rows = lane_ratios(fl, window_s, family)
     return {"suite": suite, "window_s": window_s, "summary": summary(rows), "flights": rows}
 
 
