@@ -1,4 +1,5 @@
 """Benchmark harness: suites are fixed, metrics are right on hand-built outcomes, smoke runs end to end."""
+import functools
 import json
 import subprocess
 import sys
@@ -101,30 +102,40 @@ def test_wide_suite_is_fixed_and_held_out():
         assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
 
 
-@pytest.mark.parametrize("stress_name,wide_name,hashes,healthy", [
-    ("stress_b", "wide_b", ("a12e125623e5b62d", "d17ca63f7c55e4bc"), (1058, 480)),
-    ("stress_c", "wide_c", ("b9a3b90c0243a2a8", "9f6a0dc4430ef8d9"), (1060, 462)),
-    ("stress_d", "wide_d", ("69a63e0e356c63cf", "08b0f7fe6cbb62c1"), (1056, 469))])
-def test_later_held_out_draws_are_fixed_and_fresh(stress_name, wide_name, hashes, healthy):
-    """stress_b / wide_b, stress_c / wide_c and stress_d / wide_d: the stress and wide families
-    again, seeds of their own, sharing no flight with any other suite (tests/test_learned.py: nor
-    with the training mixtures); the refusal of a held-out suite as a tuning suite covers them."""
-    from evaluate.benchmark.stress import family_of
+@functools.lru_cache(maxsize=None)
+def _fingerprints(name: str) -> frozenset:
+    """The flights of a suite, as fingerprints (built once per test session)."""
+    return frozenset(s.fingerprint() for s in B.suite_scenarios(name))
+
+
+@pytest.mark.parametrize("name,base,n,suite_hash,healthy", [
+    ("stress_b", "stress", 1700, "a12e125623e5b62d", 1058), ("wide_b", "wide", 750, "d17ca63f7c55e4bc", 480),
+    ("stress_c", "stress", 1700, "b9a3b90c0243a2a8", 1060), ("wide_c", "wide", 750, "9f6a0dc4430ef8d9", 462),
+    ("stress_d", "stress", 1700, "69a63e0e356c63cf", 1056), ("wide_d", "wide", 750, "08b0f7fe6cbb62c1", 469),
+    ("stress_e", "stress", 2550, "440999cfdc2d9671", 1577)])
+def test_later_held_out_draws_are_fixed_and_fresh(name, base, n, suite_hash, healthy):
+    """stress_b / wide_b, stress_c / wide_c, stress_d / wide_d and stress_e: the stress and wide
+    families again, seeds of their own, sharing no flight with any other suite (tests/test_learned.py:
+    nor with the training mixtures); the refusal of a held-out suite as a tuning suite covers them.
+    stress_e is 1.5x each family's count: enough healthy flights (>= 1,277) for 0 passivations to
+    bound the rate under 0.3 % (Wilson 95 %)."""
+    from evaluate.benchmark.stress import family_counts, family_of
+    from evaluate.benchmark.scoring import wilson_interval
     from train.supervised import check_tuning_suites
-    sb, wb = B.suite_scenarios(stress_name), B.suite_scenarios(wide_name)
-    assert (len(sb), len(wb)) == (1700, 750)
-    assert (B.suite_hash(sb), B.suite_hash(wb)) == hashes
-    assert (sum(s.omf is None for s in sb), sum(s.omf is None for s in wb)) == healthy and healthy[0] >= 1000
-    assert family_of(sb, stress_name) == family_of(B.suite_scenarios("stress"))
-    assert family_of(wb, wide_name) == family_of(B.suite_scenarios("wide"), "wide")
-    fp = {s.fingerprint() for s in sb + wb}
-    assert len(fp) == len(sb) + len(wb)
-    for name in B.SUITES:
-        if name not in (stress_name, wide_name, "smoke", "sweep"):
-            assert not fp & {s.fingerprint() for s in B.suite_scenarios(name)}, name
-    for name in (stress_name, wide_name):
-        with pytest.raises(ValueError, match="--tuning-suites must be distinct names"):
-            check_tuning_suites(f"dev,{name}")
+    sc = B.suite_scenarios(name)
+    assert len(sc) == n and B.suite_hash(sc) == suite_hash
+    assert sum(s.omf is None for s in sc) == healthy
+    if base == "stress":
+        assert healthy >= 1000 and (n == 1700 or wilson_interval(0, healthy)[1] < 0.003)
+    assert [f for f, _ in family_counts(name)] == [f for f, _ in family_counts(base)]
+    assert set(family_of(sc, name)) == set(family_of(B.suite_scenarios(base), base))
+    fp = _fingerprints(name)
+    assert len(fp) == len(sc)
+    for other in B.SUITES:
+        if other not in (name, "smoke", "sweep"):
+            assert not fp & _fingerprints(other), other
+    with pytest.raises(ValueError, match="--tuning-suites must be distinct names"):
+        check_tuning_suites(f"dev,{name}")
 
 
 def test_bad_monitor_names():
@@ -232,3 +243,11 @@ def test_onset_oracle_tells_the_damaging_omfs_no_monitor_can_save():
     assert rows["fusion"]["saveable_damaging_detected"] <= rows["fusion"]["damaging_detected"]
     with pytest.raises(ValueError, match="no OMF"):
         FL.fly_onset_oracle(next(s for s in B.suite_scenarios("dev") if s.omf is None))
+
+
+def test_benchmark_help_names_every_suite():
+    """--suite's help lists every suite the benchmark accepts (a new draw must not be hidden)."""
+    from evaluate.__main__ import build_parser
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["benchmark"]
+    text = next(a for a in sub._actions if a.dest == "suite").help
+    assert [n for n in B.SUITES if n not in text.replace("|", " ").split()] == []

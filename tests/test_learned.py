@@ -336,7 +336,7 @@ def test_training_mixtures():
     assert sc.hinge_moment.limit_inlbf == 23200.0
     assert family_generator("spring_wide").sample(0).omf.kind == "spring_rupture"
     held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev", "stress_b", "wide_b",
-                                                         "stress_c", "wide_c", "stress_d", "wide_d")
+                                                         "stress_c", "wide_c", "stress_d", "wide_d", "stress_e")
                 for s in suite_scenarios(name)}
     for f, g, n in wide:
         assert not held_out & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f
