@@ -15,6 +15,7 @@
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -61,16 +62,44 @@ def teacher_labels(fl: D.Flights, teacher_spec: str) -> np.ndarray:
 
 def cached_flights(data: str | None, name: str, make, log=print) -> D.Flights:
     """Keep-flights ``name`` from the cache folder ``data`` (``<data>/<name>.npz``) when there, else
-    ``make()``, saved there (atomically) when ``data`` is given."""
+    ``make()``, saved there (atomically) when ``data`` is given. Runs side by side that share ``data``
+    record a missing file once: the first holds ``<name>.npz.lock`` while it records, the others wait
+    for it and load what it wrote."""
     path = os.path.join(data, f"{name}.npz") if data else None
-    if path and os.path.exists(path):
+    if not path:
+        return make()
+    if os.path.exists(path):  # written only by os.replace: if there, complete
         log(f"loading {path}")
         return D.Flights.load(path)
-    fl = make()
-    if path:
-        os.makedirs(data, exist_ok=True)
+    os.makedirs(data, exist_ok=True)
+    with _file_lock(path + ".lock", f"{path} is being recorded by another run; waiting for it", log):
+        if os.path.exists(path):
+            log(f"loading {path}")
+            return D.Flights.load(path)
+        fl = make()
         fl.save(path)
     return fl
+
+
+@contextlib.contextmanager
+def _file_lock(path: str, waiting: str, log=print):
+    """An exclusive advisory lock on ``path`` (POSIX ``flock``; no lock where there is none), logging
+    ``waiting`` when another process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: runs sharing a cache record it each, and the last write wins
+        yield
+        return
+    with open(path, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            log(waiting)
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 TUNING_SUITES = ("dev", "stress_dev", "wide_dev")  # the suites a decision rule may be chosen on

@@ -1,0 +1,134 @@
+"""python -m train.reproduce: a card's recipe run again as one timed job (train/reproduce.py), and
+the keep-flight cache that runs side by side share (train.supervised.cached_flights)."""
+import json
+import os
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from train import reproduce as RP
+
+TINY = ["python -m train --algo supervised --minutes 5 --updates 3 --data-scale 0.01 --window-frames 125 --seed 0 "
+        "--data data --out runs/a",
+        "python -m train --algo supervised --minutes 5 --updates 3 --data-scale 0.01 --window-frames 125 --seed 1 "
+        "--data data --out runs/b",
+        "python -m train --algo ensemble --members runs/a,runs/b --data data --out runs/ens"]
+
+
+def _card(folder, commands, **extra):
+    os.makedirs(folder, exist_ok=True)
+    with open(os.path.join(folder, "detector.json"), "w") as fh:
+        json.dump({"name": os.path.basename(folder), "reproduce": {"commands": commands}, **extra}, fh)
+    return str(folder)
+
+
+def test_recipe_order_and_refusals(tmp_path):
+    cmds = RP.recipe({"reproduce": {"commands": TINY}})
+    assert [c[:3] for c in cmds] == [["python", "-m", "train"]] * 3
+    assert RP.dependencies(cmds) == [set(), set(), {0, 1}]  # the ensemble waits for its members only
+    assert RP.option(cmds[2], "--members") == "runs/a,runs/b"
+    assert RP.option(RP.with_option(cmds[0], "--data", "/x"), "--data") == "/x"
+    assert RP.option(RP.with_option(["python", "-m", "train", "--data=d"], "--data", "/x"), "--data") == "/x"
+    assert RP.recipe({"command": ["python", "-m", "train", "--algo", "supervised", "--out", "o"]})[0][-1] == "o"
+    with pytest.raises(ValueError, match="no command to train it again"):
+        RP.recipe({"name": "x"})
+    with pytest.raises(ValueError, match="is not a 'python -m train ...' command; only those are run"):
+        RP.recipe({"reproduce": {"commands": ["rm -rf /tmp/x --out y"]}})
+    with pytest.raises(ValueError, match="has no --out"):
+        RP.recipe({"reproduce": {"commands": ["python -m train --algo supervised"]}})
+    card = _card(tmp_path / "card", TINY)
+    for kw, msg in [({"jobs": 0}, r"--jobs must be an integer in \[1, 16\], got 0"),
+                    ({"data": str(tmp_path / "none")}, "--data .* is not a folder")]:
+        with pytest.raises(ValueError, match=msg):
+            RP.run(card, str(tmp_path / "out"), log=lambda *a: None, **kw)
+        assert not os.path.exists(tmp_path / "out")  # refused before any folder is made
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "f").write_text("x")
+    with pytest.raises(ValueError, match="--out .* is not empty"):
+        RP.run(card, str(tmp_path / "full"), log=lambda *a: None)
+    with pytest.raises(ValueError, match="no detector.json"):
+        RP.run(str(tmp_path), str(tmp_path / "out"), log=lambda *a: None)
+    assert RP.run(card, str(tmp_path / "out"), dry_run=True, log=lambda *a: None)["status"] == "dry run"
+    assert not os.path.exists(tmp_path / "out")
+
+
+def test_cache_is_recorded_once_by_runs_side_by_side(tmp_path):
+    from train.supervised import cached_flights
+    from train import detector as D
+    from evaluate.benchmark.suites import suite_scenarios
+    made, logs = [], []
+    tiny = D.fly_keep(suite_scenarios("dev", 2), family="dev")
+    gate = threading.Event()
+
+    def make():
+        made.append(1)
+        gate.wait(60)  # the second run arrives while the first records
+        return tiny
+
+    out = [None, None]
+
+    def worker(j):
+        out[j] = cached_flights(str(tmp_path), "x", make, logs.append)
+
+    t = [threading.Thread(target=worker, args=(j,)) for j in (0, 1)]
+    t[0].start()
+    while not made:  # the first holds the lock and records
+        pass
+    t[1].start()
+    for _ in range(6000):  # until the second is waiting for the lock (at most 60 s)
+        if any("is being recorded by another run; waiting for it" in m for m in logs):
+            break
+        threading.Event().wait(0.01)
+    gate.set()
+    for th in t:
+        th.join()
+    assert made == [1] and D.Flights.load(str(tmp_path / "x.npz")).frames.shape == tiny.frames.shape
+    assert np.array_equal(out[0].frames, out[1].frames)
+    assert any("is being recorded by another run; waiting for it" in m for m in logs)
+    assert any(m.startswith("loading") for m in logs)
+
+
+def test_tiny_recipe_runs_side_by_side_and_rebuilds_the_same_weights(tmp_path):
+    from evaluate.benchmark.stress import family_scenarios
+    from evaluate.benchmark.suites import suite_scenarios
+    from monitors.learned import LearnedMonitor
+    from train import detector as D
+    data = tmp_path / "data"
+    data.mkdir()
+    # tiny tuning flights under the names the commands load (the recipe's own would be 1,050 flights)
+    D.fly_keep(suite_scenarios("dev", 6), family="dev").save(str(data / "dev.npz"))
+    D.fly_keep(family_scenarios("stress_dev", 0.01), family="stress_dev").save(str(data / "stress_dev.npz"))
+    first = RP.run(_card(tmp_path / "card", TINY), str(tmp_path / "r1"), jobs=2, data=str(data), log=lambda *a: None)
+    assert first["status"] == "done", first
+    rows = first["commands"]
+    assert [r["returncode"] for r in rows] == [0, 0, 0]
+    assert rows[1]["start_s"] < rows[0]["end_s"]  # the members side by side
+    assert rows[2]["start_s"] >= max(rows[0]["end_s"], rows[1]["end_s"])  # the ensemble after both
+    assert first["total_s"] >= rows[2]["end_s"] and "against_card" not in first  # the card had no weights
+    assert os.path.isfile(data / "train_x0.01.npz")  # recorded once, in the shared cache
+    built = tmp_path / "r1" / "runs" / "ens"
+    assert LearnedMonitor(str(built)).window_frames == 125
+    assert json.load(open(tmp_path / "r1" / "reproduce.json"))["status"] == "done"
+    # the rebuilt ensemble as a card: the same recipe again gives the same weights and rule
+    shutil.copytree(built, tmp_path / "card2")
+    card = json.load(open(tmp_path / "card2" / "detector.json"))
+    card["reproduce"] = {"commands": TINY}
+    json.dump(card, open(tmp_path / "card2" / "detector.json", "w"))
+    second = RP.run(str(tmp_path / "card2"), str(tmp_path / "r2"), jobs=1, data=str(data), log=lambda *a: None)
+    diff = second["against_card"]
+    assert second["status"] == "done" and diff["arrays_compared"] > 0 and not diff["arrays_in_one_only"]
+    assert diff["max_abs_weight_difference"] == 0.0 and diff["same_rule"]
+
+
+def test_a_failed_command_stops_the_recipe_and_keeps_the_times(tmp_path):
+    bad = ["python -m train --algo supervised --minutes -1 --data data --out runs/a",
+           "python -m train --algo ensemble --members runs/a,runs/b --data data --out runs/ens"]
+    rec = RP.run(_card(tmp_path / "card", bad), str(tmp_path / "r"), jobs=2, log=lambda *a: None)
+    assert rec["status"].startswith("command [0] failed (exit 2)")
+    assert rec["commands"][0]["returncode"] == 2 and rec["commands"][1]["start_s"] is None
+    saved = json.load(open(tmp_path / "r" / "reproduce.json"))
+    assert saved["status"] == rec["status"]
+    assert "--minutes must be a number in (0, 600]" in open(tmp_path / "r" / "command_0.log").read()
+    assert RP.main([str(tmp_path / "card"), "--out", str(tmp_path / "r3")]) == 1
