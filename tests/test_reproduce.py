@@ -132,3 +132,25 @@ def test_a_failed_command_stops_the_recipe_and_keeps_the_times(tmp_path):
     assert saved["status"] == rec["status"]
     assert "--minutes must be a number in (0, 600]" in open(tmp_path / "r" / "command_0.log").read()
     assert RP.main([str(tmp_path / "card"), "--out", str(tmp_path / "r3")]) == 1
+
+
+def test_combined_recipe_from_member_cards():
+    """The ensemble / gated tools write the from-scratch recipe into their card: each member's own
+    command, its --data and --out made relative, then the combining command, whose members are those
+    outs; none when a member is not self-contained (a fine-tuned network needs its chain)."""
+    def member(seed, out, algo="supervised"):
+        return {"name": f"m{seed}", "command": ["python", "-m", "train", "--algo", algo, "--seed", str(seed),
+                                                "--data", "/abs/data", "--out", out]}
+    cards = [member(0, "/w/runs/vr/s0"), member(1, "/w/runs/x/s1"), member(2, "/w/other/s0")]
+    rec = RP.combined_recipe(cards, "ensemble", ("dev", "stress_dev"), "/tmp/ens6")
+    cmds = RP.recipe({"reproduce": rec})
+    assert [RP.option(c, "--out") for c in cmds] == ["runs/s0", "runs/s1", "runs/s0_2", "runs/ens6"]
+    assert all(RP.option(c, "--data") == "data" for c in cmds)
+    assert RP.option(cmds[-1], "--members") == "runs/s0,runs/s1,runs/s0_2"
+    assert RP.option(cmds[-1], "--tuning-suites") == "dev,stress_dev"
+    assert RP.option(cmds[1], "--seed") == "1" and RP.dependencies(cmds)[-1] == {0, 1, 2}
+    gated = RP.recipe({"reproduce": RP.combined_recipe(cards[:2], "gated", ("dev",), "g", {"isolator": [1],
+                                                                                             "gate": [0]})})
+    assert (RP.option(gated[-1], "--isolator"), RP.option(gated[-1], "--gate")) == ("runs/s1", "runs/s0")
+    assert RP.combined_recipe(cards + [member(3, "/w/ft", "finetune")], "ensemble", ("dev",), "e") is None
+    assert RP.combined_recipe(cards + [{"name": "no command"}], "ensemble", ("dev",), "e") is None

@@ -35,6 +35,7 @@ from monitors.learned import DetectorNets, load_nets
 
 from . import detector as D
 from .model_io import versions
+from .reproduce import combined_recipe
 from .supervised import (DEFAULT_TUNING_SUITES, check_detector_outputs, check_tuning_suites, choose_rule,
                          tuning_flights, tuning_tool_main)
 
@@ -98,6 +99,8 @@ def _combine_and_write(nets: DetectorNets, member_cards: list[dict], algo: str, 
         "rule_on_tuning_suites": chosen,
         **(extra_card(traces, tune_fl) if extra_card else {}),
         "command": command or [],
+        **({"reproduce": rec} if (rec := combined_recipe(member_cards, algo, tuning_suites, out, nets.gating))
+           else {}),
         "wall_time_s": {"total": round(time.perf_counter() - t0, 1)},
         "versions": versions(),
     }

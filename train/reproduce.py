@@ -88,6 +88,41 @@ def dependencies(cmds: list[list[str]]) -> list[set[int]]:
     return deps
 
 
+SELF_CONTAINED_ALGOS = ("supervised", "bc", "dagger")  # a network whose one command trains it from flights
+
+
+def combined_recipe(member_cards: list[dict], algo: str, tuning_suites, out: str,
+                    roles: dict[str, list[int]] | None = None) -> dict | None:
+    """The commands that build an ensemble (``roles`` None) or a gated detector (``roles``:
+    ``{"isolator": [j...], "gate": [j...]}``) from scratch: each member's own training command, its
+    ``--data`` made ``data`` and its ``--out`` ``runs/<its folder>``, then the combining command.
+    None when a member's card has no self-contained ``python -m train --algo supervised|bc|dagger``
+    command (a fine-tuned or retuned network needs its chain: give the commands by hand)."""
+    cmds, outs = [], []
+    for c in member_cards:
+        cmd = [str(a) for a in (c.get("command") or [])]
+        if cmd[:3] != ["python", "-m", "train"] or option(cmd, "--algo") not in SELF_CONTAINED_ALGOS or not option(cmd, "--out"):
+            return None
+        name = os.path.basename(os.path.normpath(option(cmd, "--out")))
+        mine = f"runs/{name}"
+        k = 2
+        while mine in outs:
+            mine, k = f"runs/{name}_{k}", k + 1
+        if option(cmd, "--data"):
+            cmd = with_option(cmd, "--data", "data")
+        cmds.append(" ".join(shlex.quote(a) for a in with_option(cmd, "--out", mine)))
+        outs.append(mine)
+    if roles is None:
+        parts = ["--members", ",".join(outs)]
+    else:
+        parts = [a for r in ("isolator", "gate") for a in (f"--{r}", ",".join(outs[j] for j in roles[r]))]
+    last = ["python", "-m", "train", "--algo", algo, *parts, "--tuning-suites", ",".join(tuning_suites),
+            "--data", "data", "--out", f"runs/{os.path.basename(os.path.normpath(out))}"]
+    return {"commands": cmds + [" ".join(last)],
+            "note": "written by the tool from its members' cards: each member's training command, then this "
+                    "detector's; python -m train.reproduce runs them (members side by side) and times them"}
+
+
 def _weight_difference(card_folder: str, built_folder: str) -> dict:
     """How far the rebuilt detector is from the card's: the largest absolute weight difference over
     the arrays both hold, the arrays only one holds, and whether the decision rules are the same."""
