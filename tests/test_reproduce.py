@@ -120,6 +120,7 @@ def test_tiny_recipe_runs_side_by_side_and_rebuilds_the_same_weights(tmp_path):
     diff = second["against_card"]
     assert second["status"] == "done" and diff["arrays_compared"] > 0 and not diff["arrays_in_one_only"]
     assert diff["max_abs_weight_difference"] == 0.0 and diff["same_rule"]
+    assert diff["by_member"] == {"member0": 0.0, "member1": 0.0}
 
 
 def test_a_failed_command_stops_the_recipe_and_keeps_the_times(tmp_path):

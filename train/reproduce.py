@@ -125,15 +125,23 @@ def combined_recipe(member_cards: list[dict], algo: str, tuning_suites, out: str
 
 def _weight_difference(card_folder: str, built_folder: str) -> dict:
     """How far the rebuilt detector is from the card's: the largest absolute weight difference over
-    the arrays both hold, the arrays only one holds, and whether the decision rules are the same."""
+    the arrays both hold, in all and per member (``member<j>.`` keys), the arrays only one holds, and
+    whether the decision rules are the same."""
     import numpy as np
+    per: dict[str, float] = {}
     with np.load(os.path.join(card_folder, "detector.npz")) as a, np.load(os.path.join(built_folder, "detector.npz")) as b:
         shared = sorted(set(a.files) & set(b.files))
-        diff = max((float(np.max(np.abs(a[k].astype(np.float64) - b[k]))) if a[k].shape == b[k].shape else float("inf")
-                    for k in shared), default=None)
+        for k in shared:
+            d = float(np.max(np.abs(a[k].astype(np.float64) - b[k]))) if a[k].shape == b[k].shape else float("inf")
+            group = k.split(".", 1)[0] if k.startswith("member") else "network"
+            per[group] = max(per.get(group, 0.0), d)
         only = sorted(set(a.files) ^ set(b.files))
-    rules = [json.load(open(os.path.join(f, "detector.json"))).get("decision_rule") for f in (card_folder, built_folder)]
-    return {"max_abs_weight_difference": diff, "arrays_compared": len(shared), "arrays_in_one_only": only,
+    rules = []
+    for f in (card_folder, built_folder):
+        with open(os.path.join(f, "detector.json")) as fh:
+            rules.append(json.load(fh).get("decision_rule"))
+    return {"max_abs_weight_difference": max(per.values(), default=None), "by_member": per,
+            "arrays_compared": len(shared), "arrays_in_one_only": only,
             "card_rule": rules[0], "built_rule": rules[1], "same_rule": rules[0] == rules[1]}
 
 
