@@ -498,6 +498,38 @@ def test_ensemble_is_the_mean_of_its_members(tmp_path, flights, tiny_data, two_d
     assert [c["name"] for c in LearnedMonitor(rt).card["members"]] == ["a", "b"]
 
 
+def test_ensemble_search_ranks_every_subset_with_the_tools_own_rule(tmp_path, tiny_data, two_detectors):
+    """`--algo ensemble-search`: each K-network mean gets the rule the ensemble tool would choose for it
+    (the single networks their own table's), the rows ranked by candidate_order, the table written
+    atomically; bad sizes and an existing --json are refused before any work."""
+    from train.__main__ import main
+    from train.ensemble import candidate_order, run, search
+    from train.supervised import choose_rule, tuning_flights
+    a, b = two_detectors
+    singles = search(f"{a},{b}", 1, "dev", data=tiny_data, tune_scale=0.01, log=lambda *x: None)
+    fl = tuning_flights(tiny_data, 0.01, lambda *x: None, ("dev",))
+    for r in singles:
+        path = a if r["networks"] == ["a"] else b
+        rule, _t, chosen = choose_rule(D.probability_traces(LearnedMonitor(path).nets, None, fl), fl, lambda *x: None)
+        assert r["rule"] == {"threshold": rule.threshold, "persistence": rule.persistence}
+        assert r["near_misses"] == chosen["near_misses"] and r["omf_detected"] == chosen["omf_detected"]
+    assert sorted(r["networks"][0] for r in singles) == ["a", "b"]
+    assert [candidate_order(r) for r in singles] == sorted(candidate_order(r) for r in singles)
+    js = str(tmp_path / "search.json")
+    pair = search(f"{a},{b}", 2, "dev", data=tiny_data, tune_scale=0.01, json_path=js, log=lambda *x: None)
+    ens = LearnedMonitor(run(f"{a},{b}", str(tmp_path / "ens"), "dev", data=tiny_data, tune_scale=0.01,
+                             log=lambda *x: None))
+    assert len(pair) == 1 and pair[0]["rule"] == {"threshold": ens.rule.threshold, "persistence": ens.rule.persistence}
+    saved = json.load(open(js))
+    assert saved["size"] == 2 and saved["candidates"][0]["networks"] == ["a", "b"] and "most OMFs" in saved["order"]
+    for size in (0, 3, True):
+        with pytest.raises(ValueError, match=r"--size must be an integer in \[1, 2\]"):
+            search(f"{a},{b}", size, "dev", data=tiny_data)
+    with pytest.raises(ValueError, match="--json .* exists"):
+        search(f"{a},{b}", 1, "dev", data=tiny_data, json_path=js)
+    assert main(["--algo", "ensemble-search", "--members", a, "--size", "1"]) == 2  # one detector: refused
+
+
 def test_ensemble_refuses_bad_input_before_any_work(tmp_path, two_detectors):
     from train.__main__ import main
     from train.ensemble import run

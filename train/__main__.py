@@ -5,7 +5,8 @@ detector from labelled flights (train/supervised.py, docs/learned_monitors.md);
 ``python -m train --algo finetune --init DETECTOR --out DIR``: PPO fine-tuning of one (train/finetune.py);
 ``python -m train --algo retune --init DETECTOR --tuning-suites S,... --out DIR``: its rule chosen again
 (train/retune.py); ``python -m train --algo ensemble --members A,B,... --out DIR``: several detectors as
-one, their probabilities averaged; ``python -m train --algo gated --isolator A --gate B --out DIR``: the
+one, their probabilities averaged (``--algo ensemble-search --members ... --size K``: every K-network
+mean ranked on the tuning flights); ``python -m train --algo gated --isolator A --gate B --out DIR``: the
 isolator's lane probabilities capped by the gate's P(OMF) (train/ensemble.py)."""
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from .config import ALGOS, ConfigError  # noqa: E402
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m train", description=__doc__)
-    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune, retune, ensemble, gated "
+    ap.add_argument("--algo", help=f"one of {', '.join(ALGOS)} (required unless --resume), or supervised, bc, dagger, finetune, retune, ensemble, ensemble-search, gated "
                                    "(a learned detector: python -m train --algo supervised --help)")
     ap.add_argument("--config", metavar="FILE", help="rl-zoo3-style YAML (default: train/configs/<algo>.yml)")
     ap.add_argument("--total-steps", type=int, metavar="N", help="total environment steps (overrides n_timesteps)")
@@ -62,6 +63,9 @@ def main(argv=None) -> int:
     if algo == "ensemble":  # several detectors as one, a rule of its own (train/ensemble.py)
         from .ensemble import main as ensemble_main
         return ensemble_main(argv)
+    if algo == "ensemble-search":  # every K-network mean of the members, ranked on the tuning flights
+        from .ensemble import main_search
+        return main_search(argv)
     if algo == "gated":  # an isolator's lane capped by a gate's P(OMF), a rule of its own (train/ensemble.py)
         from .ensemble import main_gated
         return main_gated(argv)

@@ -25,9 +25,17 @@ channels) is rarely near-sure on a healthy flight but sometimes sure of the wron
 near-sure on a healthy flight. The cap asks each for what it is good at. The rule is chosen as for
 an ensemble, on the tuning flights only; the card keeps each member's role and near misses, and
 the isolator's and the gate's own.
+
+``python -m train --algo ensemble-search --members A,B,... --size K --tuning-suites ... --json FILE``:
+every mean of ``K`` of the members' networks, each with the rule the ensemble tool would choose for it
+on the tuning flights, ranked by ``candidate_order`` (each network's trace is computed once, so the
+C(n, K) candidates cost one replay of the rule table each). Nothing is written but the table; the
+chosen subset is then built with ``--algo ensemble``.
 """
 from __future__ import annotations
 
+import itertools
+import math
 import os
 import time
 
@@ -144,6 +152,82 @@ def run_gated(isolator, gate, out: str, tuning_suites=DEFAULT_TUNING_SUITES, dat
 
     return _combine_and_write(nets, cards, "gated", out, tuning_suites, data, tune_scale, command, log,
                               role_near_misses)
+
+
+MAX_SEARCH_CANDIDATES = 200
+CANDIDATE_ORDER = ("clean at its rule (no false, early or wrong-lane passivation); the most damaging OMFs caught; the "
+                   "fewest wrong-lane near misses at 0.9, then 0.98; the fewest healthy near misses at 0.9, then "
+                   "0.98; the most OMFs caught; the lowest median latency")
+
+
+def candidate_order(row: dict) -> tuple:
+    """The sort key of a candidate on the tuning flights, best first (``CANDIDATE_ORDER``)."""
+    nm = row["near_misses"]
+    clean = row["false_passivations"] == row["early_passivations"] == row["wrong_lane"] == 0
+    return (not clean, -row["damaging_detected"], nm["0.9"]["wrong_lane"], nm["0.98"]["wrong_lane"],
+            nm["0.9"]["healthy"], nm["0.98"]["healthy"], -row["omf_detected"], row["latency_periods_median"])
+
+
+def search(members, size: int, tuning_suites=DEFAULT_TUNING_SUITES, data: str | None = None, json_path=None,
+           tune_scale: float = 1.0, force: bool = False, log=print) -> list[dict]:
+    """Every ``size``-network mean of ``members``' networks, its rule chosen on the tuning flights,
+    ranked by ``candidate_order``; written to ``json_path`` (atomically) when given."""
+    from evaluate.outputs import atomic_write_json, check_output_path
+    nets, cards = load_members(members)  # every argument checked before any work
+    n = len(nets.members)
+    if not (isinstance(size, int) and not isinstance(size, bool) and 1 <= size <= n):
+        raise ValueError(f"--size must be an integer in [1, {n}] (the members' networks), got {size!r}")
+    if math.comb(n, size) > MAX_SEARCH_CANDIDATES:
+        raise ValueError(f"--size {size} of {n} networks makes {math.comb(n, size)} candidates; at most "
+                         f"{MAX_SEARCH_CANDIDATES}")
+    tuning_suites = check_tuning_suites(tuning_suites)
+    if json_path is not None:
+        check_output_path(json_path, force, "--json")
+    names = [c.get("name") or f"network{j}" for j, c in enumerate(cards)]
+    names = [f"{x}#{j}" if names.count(x) > 1 else x for j, x in enumerate(names)]
+    tune_fl = tuning_flights(data, tune_scale, log, tuning_suites)
+    traces = [D.probability_traces(DetectorNets([m]), None, tune_fl) for m in nets.members]
+    rows = []
+    for sub in itertools.combinations(range(n), size):
+        rule, _table, chosen = choose_rule(DetectorNets.mean([traces[j] for j in sub]), tune_fl, lambda *a: None)
+        rows.append({"networks": [names[j] for j in sub], "paths": [cards[j].get("path") for j in sub],
+                     "rule": {"threshold": rule.threshold, "persistence": rule.persistence}, **chosen})
+    rows.sort(key=candidate_order)
+    for r in rows:
+        nm = r["near_misses"]
+        log(f"{' + '.join(r['networks'])}: {r['rule']['threshold']:g} x {r['rule']['persistence']}, damaging "
+            f"{r['damaging_detected']}/{r['damaging_total']}, OMF {r['omf_detected']}, f/e/w {r['false_passivations']}/"
+            f"{r['early_passivations']}/{r['wrong_lane']}, latency {r['latency_periods_median']:.2f}, wrong-lane near "
+            f"misses {nm['0.5']['wrong_lane']}/{nm['0.9']['wrong_lane']}/{nm['0.98']['wrong_lane']}, healthy "
+            f"{nm['0.5']['healthy']}/{nm['0.9']['healthy']}/{nm['0.98']['healthy']}")
+    if json_path is not None:
+        atomic_write_json(json_path, {"tuning_suites": list(tuning_suites), "tuning_flights": len(tune_fl),
+                                      "size": size, "order": CANDIDATE_ORDER,
+                                      "candidates": rows}, indent=1)
+    return rows
+
+
+def main_search(argv: list[str]) -> int:
+    import argparse
+    import sys
+    ap = argparse.ArgumentParser(prog="python -m train --algo ensemble-search", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--algo", required=True, choices=("ensemble-search",))
+    ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
+                    help="the detector folders whose networks are combined")
+    ap.add_argument("--size", required=True, type=int, help="networks per candidate")
+    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
+                    help="comma-separated suites the rules are chosen on: dev, stress_dev, wide_dev")
+    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
+    ap.add_argument("--json", metavar="FILE", help="write the ranked candidates as JSON")
+    ap.add_argument("--force", action="store_true", help="overwrite --json if it exists")
+    a = ap.parse_args(argv)
+    try:
+        search(a.members, a.size, a.tuning_suites, a.data, a.json, force=a.force)
+    except ValueError as exc:
+        print(f"python -m train: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def main_gated(argv: list[str]) -> int:
