@@ -630,8 +630,8 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
                 checked += 1
     # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
-    # fusion, cnn_omf_valve and cnn_omf_ens, test, large and sweep with fusion
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 3
+    # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
