@@ -155,3 +155,27 @@ def test_combined_recipe_from_member_cards():
     assert (RP.option(gated[-1], "--isolator"), RP.option(gated[-1], "--gate")) == ("runs/s1", "runs/s0")
     assert RP.combined_recipe(cards + [member(3, "/w/ft", "finetune")], "ensemble", ("dev",), "e") is None
     assert RP.combined_recipe(cards + [{"name": "no command"}], "ensemble", ("dev",), "e") is None
+
+
+def test_sigterm_stops_the_commands_and_writes_the_times(tmp_path):
+    """A background run ignores SIGINT; SIGTERM stops the runner and the commands still running, and
+    reproduce.json says 'stopped' with their times so far."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    slow = ["python -m train --algo supervised --minutes 5 --data-scale 0.01 --data data --out runs/a"]
+    card = _card(tmp_path / "card", slow)
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "train.reproduce", card, "--out", str(out)],
+                         cwd=os.path.join(os.path.dirname(__file__), ".."))
+    for _ in range(600):  # until the command has started (at most 60 s)
+        if (out / "reproduce.json").exists():
+            break
+        time.sleep(0.1)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(60) == 1
+    rec = json.load(open(out / "reproduce.json"))
+    assert rec["status"] == "stopped" and rec["commands"][0]["returncode"] == "stopped" and rec["total_s"] > 0
+    assert not os.path.exists(out / "runs" / "a" / "detector.json")

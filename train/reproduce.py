@@ -17,6 +17,8 @@ At the end ``reproduce.json`` holds each command's start, end and wall time, the
 the rebuilt detector's weights and rule are from the card's (the same seeds, data and thread
 counts give the same updates; a run stopped by ``--minutes`` is not exactly repeatable). A failed
 command stops the run (exit status 1) with the times so far written; the folders it wrote are kept.
+An interrupt or SIGTERM stops the commands still running and writes ``reproduce.json`` with status
+``stopped`` and their times so far.
 """
 from __future__ import annotations
 
@@ -24,8 +26,10 @@ import argparse
 import json
 import os
 import shlex
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 MAX_JOBS = 16
@@ -181,6 +185,11 @@ def run(detector: str, out: str, jobs: int = 2, data: str | None = None, dry_run
     logs = {}
     done: set[int] = set()
     failed = None
+
+    def stop(signum, _frame):  # SIGTERM (a background job ignores SIGINT): stop as an interrupt does
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, stop) if threading.current_thread() is threading.main_thread() else None
     try:
         while len(done) < len(cmds) and failed is None:
             for j, c in enumerate(cmds):
@@ -212,7 +221,10 @@ def run(detector: str, out: str, jobs: int = 2, data: str | None = None, dry_run
             logs[j].close()
             rows[j].update(end_s=round(time.time() - t0, 1), returncode="stopped")
         if running:
-            atomic_write_json(os.path.join(out, "reproduce.json"), {**record, "status": "stopped"}, indent=1)
+            atomic_write_json(os.path.join(out, "reproduce.json"), {**record, "status": "stopped",
+                                                                    "total_s": round(time.time() - t0, 1)}, indent=1)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     record["total_s"] = round(time.time() - t0, 1)
     if failed is not None:
         record["status"] = f"command [{failed}] failed (exit {rows[failed]['returncode']}); see command_{failed}.log"
@@ -240,6 +252,10 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"python -m train.reproduce: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        print(f"python -m train.reproduce: stopped ({exc or 'interrupt'}); the times so far are in "
+              f"{os.path.join(a.out, 'reproduce.json')}", file=sys.stderr)
+        return 1
     return 0 if record["status"] in ("done", "dry run") else 1
 
 
