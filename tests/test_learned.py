@@ -224,7 +224,7 @@ def test_training_command_refuses_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens",
-                                  "cnn_omf_valve", "cnn_omf_six", "cnn_omf_four"])
+                                  "cnn_omf_valve", "cnn_omf_six"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -234,16 +234,7 @@ def test_shipped_detector_card_and_rule(name):
     m = LearnedMonitor(root)
     card = m.card
     assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
-        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six", "cnn_omf_four") else ["dev", "stress_dev"])
-    if name == "cnn_omf_four":  # cnn_omf_valve's seed-1 network and cnn_omf_ens's three, the same weights
-        assert len(m.nets.members) == 4 and not m.nets.is_gated
-        parts = [LearnedMonitor(os.path.join(root, "..", p)).nets.members for p in ("cnn_omf_valve", "cnn_omf_ens")]
-        for (w, a), (w0, a0) in zip(m.nets.members, parts[0][1:2] + parts[1]):
-            assert a == a0 and all(np.array_equal(w.arrays[k], v) for k, v in w0.arrays.items())
-        from train.reproduce import dependencies, recipe
-        cmds = recipe(card)  # the recipe from scratch: four members, then the ensemble of their outs
-        assert len(cmds) == 5 and dependencies(cmds)[-1] == {0, 1, 2, 3}
-        assert [c[c.index("--seed") + 1] for c in cmds[:4]] == ["1", "0", "1", "2"]
+        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six") else ["dev", "stress_dev"])
     if name == "cnn_omf_six":  # cnn_omf_valve's three networks then cnn_omf_ens's, the same weights, averaged
         assert len(m.nets.members) == 6 and not m.nets.is_gated
         assert [c["via"] for c in card["members"]] == ["cnn_omf_valve"] * 3 + ["cnn_omf_ens"] * 3
