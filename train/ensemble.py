@@ -208,26 +208,15 @@ def search(members, size: int, tuning_suites=DEFAULT_TUNING_SUITES, data: str | 
 
 
 def main_search(argv: list[str]) -> int:
-    import argparse
-    import sys
-    ap = argparse.ArgumentParser(prog="python -m train --algo ensemble-search", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", required=True, choices=("ensemble-search",))
-    ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
-                    help="the detector folders whose networks are combined")
-    ap.add_argument("--size", required=True, type=int, help="networks per candidate")
-    ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
-                    help="comma-separated suites the rules are chosen on: dev, stress_dev, wide_dev")
-    ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
-    ap.add_argument("--json", metavar="FILE", help="write the ranked candidates as JSON")
-    ap.add_argument("--force", action="store_true", help="overwrite --json if it exists")
-    a = ap.parse_args(argv)
-    try:
-        search(a.members, a.size, a.tuning_suites, a.data, a.json, force=a.force)
-    except ValueError as exc:
-        print(f"python -m train: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    def arguments(ap):
+        ap.add_argument("--members", required=True, metavar="DETECTOR,DETECTOR[,...]",
+                        help="the detector folders whose networks are combined")
+        ap.add_argument("--size", required=True, type=int, help="networks per candidate")
+        ap.add_argument("--json", metavar="FILE", help="write the ranked candidates as JSON")
+        ap.add_argument("--force", action="store_true", help="overwrite --json if it exists")
+    return tuning_tool_main(argv, "ensemble-search", __doc__, arguments,
+                            lambda a, command: search(a.members, a.size, a.tuning_suites, a.data, a.json,
+                                                      force=a.force), out=False)
 
 
 def main_gated(argv: list[str]) -> int:

@@ -32,7 +32,10 @@ import sys
 import threading
 import time
 
+from monitors.learned import GATING_ROLES
+
 MAX_JOBS = 16
+TRAIN_COMMAND = ["python", "-m", "train"]  # the only commands a card's recipe may hold
 
 
 def recipe(card: dict, what: str = "DETECTOR") -> list[list[str]]:
@@ -45,7 +48,7 @@ def recipe(card: dict, what: str = "DETECTOR") -> list[list[str]]:
     if not cmds:
         raise ValueError(f"{what}: the card gives no command to train it again (no 'reproduce.commands' nor 'command')")
     for c in cmds:
-        if c[:3] != ["python", "-m", "train"] or not all(isinstance(a, str) for a in c):
+        if c[:3] != TRAIN_COMMAND or not all(isinstance(a, str) for a in c):
             raise ValueError(f"{what}: the card's command {c!r} is not a 'python -m train ...' command; only those are run")
         if option(c, "--out") is None:
             raise ValueError(f"{what}: the card's command {' '.join(c)!r} has no --out")
@@ -105,7 +108,7 @@ def combined_recipe(member_cards: list[dict], algo: str, tuning_suites, out: str
     cmds, outs = [], []
     for c in member_cards:
         cmd = [str(a) for a in (c.get("command") or [])]
-        if cmd[:3] != ["python", "-m", "train"] or option(cmd, "--algo") not in SELF_CONTAINED_ALGOS or not option(cmd, "--out"):
+        if cmd[:3] != TRAIN_COMMAND or option(cmd, "--algo") not in SELF_CONTAINED_ALGOS or not option(cmd, "--out"):
             return None
         name = os.path.basename(os.path.normpath(option(cmd, "--out")))
         mine = f"runs/{name}"
@@ -114,15 +117,15 @@ def combined_recipe(member_cards: list[dict], algo: str, tuning_suites, out: str
             mine, k = f"runs/{name}_{k}", k + 1
         if option(cmd, "--data"):
             cmd = with_option(cmd, "--data", "data")
-        cmds.append(" ".join(shlex.quote(a) for a in with_option(cmd, "--out", mine)))
+        cmds.append(shlex.join(with_option(cmd, "--out", mine)))
         outs.append(mine)
     if roles is None:
         parts = ["--members", ",".join(outs)]
     else:
-        parts = [a for r in ("isolator", "gate") for a in (f"--{r}", ",".join(outs[j] for j in roles[r]))]
-    last = ["python", "-m", "train", "--algo", algo, *parts, "--tuning-suites", ",".join(tuning_suites),
+        parts = [a for r in GATING_ROLES for a in (f"--{r}", ",".join(outs[j] for j in roles[r]))]
+    last = [*TRAIN_COMMAND, "--algo", algo, *parts, "--tuning-suites", ",".join(tuning_suites),
             "--data", "data", "--out", f"runs/{os.path.basename(os.path.normpath(out))}"]
-    return {"commands": cmds + [" ".join(last)],
+    return {"commands": cmds + [shlex.join(last)],
             "note": "written by the tool from its members' cards: each member's training command, then this "
                     "detector's; python -m train.reproduce runs them (members side by side) and times them"}
 

@@ -126,11 +126,12 @@ def check_detector_outputs(out: str, data: str | None = None) -> None:
         check_output_dir(data, "--data")
 
 
-def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments, call) -> int:
+def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments, call, out: bool = True) -> int:
     """The command line of a tool that writes a detector folder with a rule chosen on tuning suites
     (``retune``, ``ensemble``): ``--algo``, the tool's own arguments (``add_arguments(parser)``),
-    ``--tuning-suites``, ``--data``, ``--out``; ``call(args, command)`` does the work. A ValueError is
-    printed as the one-line error it is, exit status 2."""
+    ``--tuning-suites``, ``--data``, ``--out`` (``out`` False: a tool that writes no detector has
+    none); ``call(args, command)`` does the work. A ValueError is printed as the one-line error it is,
+    exit status 2."""
     import argparse
     ap = argparse.ArgumentParser(prog=f"python -m train --algo {algo}", description=description,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -139,7 +140,8 @@ def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
                     help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
     ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
+    if out:
+        ap.add_argument("--out", required=True, metavar="DIR", help="the detector folder to write")
     a = ap.parse_args(argv)
     try:
         call(a, ["python", "-m", "train", *argv])
