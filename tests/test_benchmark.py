@@ -128,7 +128,10 @@ def test_later_held_out_draws_are_fixed_and_fresh(name, base, n, suite_hash, hea
     if base == "stress":
         assert healthy >= 1000 and (n == 1700 or wilson_interval(0, healthy)[1] < 0.003)
     assert [f for f, _ in family_counts(name)] == [f for f, _ in family_counts(base)]
-    assert set(family_of(sc, name)) == set(family_of(B.suite_scenarios(base), base))
+    base_families = family_of(B.suite_scenarios(base), base)
+    assert set(family_of(sc, name)) == set(base_families)
+    if n == len(base_families):  # a draw of the same size: the same family, flight by flight
+        assert family_of(sc, name) == base_families
     fp = _fingerprints(name)
     assert len(fp) == len(sc)
     for other in B.SUITES:
