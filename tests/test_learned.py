@@ -41,6 +41,50 @@ def _inputs(window, arch):
     return input_channels(window, arch.get("channel_set", "base"))
 
 
+class _Clock:
+    """A wall clock that returns ``values`` on successive calls, then the last one forever."""
+    def __init__(self, *values):
+        self.values, self.calls = list(values), 0
+
+    def __call__(self):
+        self.calls += 1
+        return self.values[min(self.calls, len(self.values)) - 1]
+
+
+def _train(flights, clock, updates: int, minutes: float):
+    cfg = D.TrainConfig(window_frames=125, batch_size=64, max_updates=updates, minutes=minutes, seed=5)
+    net, _arch, curve, schedule = D.train_network(flights[1], D.step_labels(flights[1])[1], cfg,
+                                                  log=lambda *a: None, clock=clock)
+    return net.export(), curve, schedule
+
+
+def test_training_schedule_is_fixed_before_the_first_update(flights):
+    """The weights depend on the seed and the data, not on the clock: a run whose wall clock jumps
+    by two thirds of the budget mid-run is the run whose clock stood still. A budget that holds
+    fewer updates than asked (here 20 at the rate the clock shows during the throw-away calibration)
+    becomes the schedule's horizon, and asking for that many updates repeats the run exactly; a
+    budget that runs out mid-run ends it and says so."""
+    n = D.CALIBRATION_UPDATES + 16
+    still, _c, s_still = _train(flights, _Clock(0.0, 0.0, 0.01), n, minutes=10)
+    jump = _Clock(0.0, 0.0, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 400.0)
+    jumped, _c, s_jump = _train(flights, jump, n, minutes=10)
+    assert jump.calls > 9  # the jump came inside the run
+    assert s_still == s_jump == {"horizon_updates": n, "updates": n, "stopped_by": "updates",
+                                 "calibrated_updates_per_s": s_still["calibrated_updates_per_s"]}
+    assert all(np.array_equal(still[k], jumped[k]) for k in still)
+    # 22 timed calibration updates in 1 s, 1 s of a 2-s budget left: 0.95 * 22 = 20 updates
+    fitted, curve, s_fit = _train(flights, _Clock(0.0, 0.0, 1.0), n, minutes=2 / 60)
+    assert s_fit == {"horizon_updates": 20, "updates": 20, "stopped_by": "updates", "calibrated_updates_per_s": 22.0}
+    assert curve[-1]["update"] == 20
+    again, _c, s_again = _train(flights, _Clock(0.0), 20, minutes=10)
+    assert s_again["horizon_updates"] == 20 and s_again["calibrated_updates_per_s"] is None  # too few to time
+    assert all(np.array_equal(fitted[k], again[k]) for k in fitted)
+    assert not all(np.array_equal(fitted[k], still[k]) for k in fitted)
+    _w, curve, s_out = _train(flights, _Clock(0.0, 0.0, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 700.0), n, minutes=10)
+    assert s_out["stopped_by"] == "minutes" and 0 < s_out["updates"] < n == s_out["horizon_updates"]
+    assert curve[-1]["update"] == s_out["updates"]
+
+
 def test_numpy_forward_is_the_torch_network(flights, net_and_weights):
     _sc, fl = flights
     net, arch, w = net_and_weights

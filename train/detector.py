@@ -269,6 +269,10 @@ def min_window_frames(strides=STRIDES, k: int = KERNEL) -> int:
     return t
 
 
+CALIBRATION_UPDATES = 24  # throw-away updates that measure the rate before a run (when it has more updates)
+BUDGET_MARGIN = 0.95  # the share of the wall-clock budget the horizon plans to fill
+
+
 @dataclass
 class TrainConfig:
     window_frames: int = 250  # 0.5 s
@@ -286,60 +290,95 @@ class TrainConfig:
 
 
 def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None = None,
-                  log=print, start: tuple | None = None) -> tuple[object, dict, list[dict]]:
+                  log=print, start: tuple | None = None, clock=time.perf_counter) -> tuple[object, dict, list[dict], dict]:
     """Cross-entropy on (window, label) pairs drawn uniformly over flights and decision steps, each
     batch half lane-mirrored. ``labels`` (F, steps) is the class per decision step (-1: not used).
-    ``start`` = (net, arch) continues training that network instead of a new one."""
+    ``start`` = (net, arch) continues training that network instead of a new one.
+
+    The learning rate follows a cosine over a horizon of updates fixed before the first update, so
+    the weights depend on the seed and the data only, never on how fast the machine ran: the horizon
+    is ``cfg.max_updates``, or fewer when the wall-clock budget ``cfg.minutes`` at the rate measured on
+    a throw-away copy of the network holds fewer (``--updates H`` with a larger ``--minutes`` repeats
+    such a run exactly). The budget still ends a run that slows down later; the returned schedule
+    (``horizon_updates``, ``updates``, ``stopped_by``) says which ended it. ``clock`` (seconds) is
+    the wall clock the budget is read from."""
+    import copy
+
     import torch
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
     rng = np.random.default_rng(cfg.seed)
     net, arch = start if start is not None else build_network(cfg.window_frames, channel_set=cfg.channel_set)
     channel_set = arch_channels(arch)[0]
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
     steps = labels.shape[1]
     ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
     valid = np.argwhere(labels >= 0)
     w_flight = np.where(fl.damaging, cfg.damaging_weight, 1.0)
-    curve = []
-    t0 = time.perf_counter()
-    total = max(1, int(cfg.max_updates))
     ce = torch.nn.CrossEntropyLoss(reduction="none")
-    running = None
-    u = 0
-    while u < total:
-        frac = max((time.perf_counter() - t0) / (60.0 * cfg.minutes), u / total)  # the budget spent
-        if frac >= 1.0:
-            break
-        for g in opt.param_groups:  # cosine decay over the budget (wall clock or updates, whichever ends first)
-            g["lr"] = cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * frac))
-        pick = valid[rng.integers(0, len(valid), cfg.batch_size)]
+
+    def update(model, opt, gen, lr) -> float:
+        for g in opt.param_groups:
+            g["lr"] = lr
+        pick = valid[gen.integers(0, len(valid), cfg.batch_size)]
         f, s = pick[:, 0], pick[:, 1]
         x = input_channels(windows(fl, f, ends[s], cfg.window_frames), channel_set)
         if not np.isfinite(x).all():
             raise ValueError("train_network: a training window holds a non-finite value (a diverged flight?)")
         y = labels[f, s].copy()
-        m = rng.random(cfg.batch_size) < (0.5 if cfg.mirror_augment else 0.0)
+        m = gen.random(cfg.batch_size) < (0.5 if cfg.mirror_augment else 0.0)
         x[m] = mirror_channels(x[m])
         y[m] = np.where(y[m] == 0, 0, 3 - y[m])
         wt = w_flight[f] * np.where(y == 0, cfg.keep_weight, 1.0)
         xt, yt, wtt = torch.from_numpy(x), torch.from_numpy(y.astype(np.int64)), torch.from_numpy(wt.astype(np.float32))
-        loss = (ce(net(xt), yt) * wtt).sum() / wtt.sum()
+        loss = (ce(model(xt), yt) * wtt).sum() / wtt.sum()
         opt.zero_grad()
         loss.backward()
         opt.step()
-        lv = loss.item()
+        return loss.item()
+
+    def adamw(model):
+        return torch.optim.AdamW(model.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+
+    budget_s = 60.0 * cfg.minutes
+    horizon, rate = max(1, int(cfg.max_updates)), None
+    t_cal = clock()
+    if horizon > CALIBRATION_UPDATES:  # the rate on a copy (its own optimiser and draws): the run is untouched
+        probe = copy.deepcopy(net)
+        opt_probe, gen = adamw(probe), np.random.default_rng([cfg.seed, 1])
+        for j in range(CALIBRATION_UPDATES):
+            if j == 2:  # the first updates warm torch up
+                t_rate = clock()
+            update(probe, opt_probe, gen, cfg.learning_rate)
+        rate = (CALIBRATION_UPDATES - 2) / max(clock() - t_rate, 1e-9)
+        left_s = budget_s - (clock() - t_cal)
+        fit = max(1, int(BUDGET_MARGIN * rate * left_s))
+        if fit < horizon:
+            log(f"  {cfg.minutes:g} min at {rate:.1f} updates/s hold {fit} updates: the schedule's horizon "
+                f"(of --updates {horizon}); --updates {fit} repeats this run")
+            horizon = fit
+        del probe, opt_probe
+    opt = adamw(net)
+    curve, running, u, stopped_by = [], None, 0, "updates"
+    t0 = clock()
+    while u < horizon:
+        if clock() - t_cal >= budget_s:
+            stopped_by = "minutes"
+            log(f"  the {cfg.minutes:g}-minute budget ended the run at update {u} of {horizon}")
+            break
+        lv = update(net, opt, rng, cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * u / horizon)))  # cosine decay
         running = lv if running is None else 0.98 * running + 0.02 * lv
         u += 1
         if u % 200 == 0:
-            row = {"update": u, "wall_s": round(time.perf_counter() - t0, 1), "loss": round(running, 5)}
+            row = {"update": u, "wall_s": round(clock() - t0, 1), "loss": round(running, 5)}
             if val is not None and u % 1000 == 0:
                 row.update(validation_metrics(net, arch, *val))
             curve.append(row)
             log("  " + "  ".join(f"{k} {v}" for k, v in row.items()))
     if u and (not curve or curve[-1]["update"] != u):  # the last update, whatever the logging cadence
-        curve.append({"update": u, "wall_s": round(time.perf_counter() - t0, 1), "loss": round(running, 5)})
-    return net, arch, curve
+        curve.append({"update": u, "wall_s": round(clock() - t0, 1), "loss": round(running, 5)})
+    schedule = {"horizon_updates": horizon, "updates": u, "stopped_by": stopped_by,
+                "calibrated_updates_per_s": None if rate is None else round(rate, 2)}
+    return net, arch, curve, schedule
 
 
 def validation_metrics(net, arch, fl: Flights, labels: np.ndarray, n: int = 4096, seed: int = 1) -> dict:

@@ -15,7 +15,8 @@ locks the cache file while it is written). ``--data DIR`` replaces every command
 existing cache (the flights are then loaded, not recorded: the time is then of the training alone).
 At the end ``reproduce.json`` holds each command's start, end and wall time, the total, and how far
 the rebuilt detector's weights and rule are from the card's (the same seeds, data and thread
-counts give the same updates; a run stopped by ``--minutes`` is not exactly repeatable). A failed
+counts give the same updates, since the schedule's horizon is fixed before training; a member whose
+``--minutes`` held fewer than its ``--updates`` on this machine, or whose budget ended it, differs). A failed
 command stops the run (exit status 1) with the times so far written; the folders it wrote are kept.
 An interrupt or SIGTERM stops the commands still running and writes ``reproduce.json`` with status
 ``stopped`` and their times so far.

@@ -240,7 +240,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                         window_frames=int(window_frames), mirror_augment=bool(mirror_augment),
                         max_updates=int(updates), channel_set=channel_set)
     log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
-    net, arch, curve = D.train_network(train_fl, labels, cfg, log=log)
+    net, arch, curve, schedule = D.train_network(train_fl, labels, cfg, log=log)
+    schedules = [schedule]
     if algo == "dagger":
         for r in range(dagger_rounds):
             weights = D.as_nets(net.export(), arch)
@@ -253,8 +254,9 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                 visited[f, :stop] = labels[f, :stop]
             log(f"  dagger round {r + 1}: training on the {int((visited >= 0).sum())} steps the learner visits "
                 f"(teacher labels)")
-            net, arch, more = D.train_network(train_fl, visited, cfg, log=log, start=(net, arch))
+            net, arch, more, schedule = D.train_network(train_fl, visited, cfg, log=log, start=(net, arch))
             curve.extend(more)
+            schedules.append(schedule)
     weights_arrays = net.export()
     t_train = time.perf_counter() - t_start - t_data
     log(f"[4/4] decision rule on {' + '.join(tuning_suites)}")
@@ -267,7 +269,9 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
                  "damaging_flights": int(train_fl.damaging.sum()), "labelled_steps": int((labels >= 0).sum()),
                  "tuning_suites": list(tuning_suites), "tuning_scale": tune_scale,
                  "tuning_flights": len(tune_fl), "seed_names": "train/<family>/i"},
-        "training": {**{k: v for k, v in vars(cfg).items()}, "updates": curve[-1]["update"] if curve else 0},
+        "training": {**{k: v for k, v in vars(cfg).items()}, "updates": curve[-1]["update"] if curve else 0,
+                     # the horizon each round's cosine ran over, and whether its updates or the minutes ended it
+                     "schedule": schedules if algo == "dagger" else schedules[0]},
         "wall_time_s": {"data": round(t_data, 1), "training": round(t_train, 1),
                         "total": round(time.perf_counter() - t_start, 1)},
         "rule_on_tuning_suites": chosen, "command": command or [], "versions": versions(),
@@ -283,7 +287,8 @@ def main(argv: list[str]) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", required=True, choices=LEARNED_ALGOS)
     ap.add_argument("--teacher", help="bc / dagger: the teacher monitor (built-in name or module:Class)")
-    ap.add_argument("--minutes", type=float, default=15.0, help="optimisation wall-clock budget (default 15)")
+    ap.add_argument("--minutes", type=float, default=15.0, help="optimisation wall-clock budget (default 15): the updates it holds at the rate "
+                         "measured at the start set the schedule's horizon when fewer than --updates")
     ap.add_argument("--data", metavar="DIR", help="cache of recorded keep-flights (.npz), reused when present")
     ap.add_argument("--data-scale", type=float, default=1.0, help="scale of the training mixture (default 1)")
     ap.add_argument("--mixture", default="standard", choices=D.TRAINING_MIXTURES,
@@ -297,7 +302,9 @@ def main(argv: list[str]) -> int:
                     help="the network's inputs: base (13 channels) or valve_residual (base + each lane's "
                          "valve-model velocity residual; docs/learned_monitors.md)")
     ap.add_argument("--updates", type=int, default=100_000,
-                    help="stop after N optimiser updates even within --minutes (a fixed budget for ablations)")
+                    help="the optimiser updates the learning-rate schedule runs over (default 100000; fewer when "
+                         "--minutes holds fewer); with a --minutes that holds them, the run depends on the seed "
+                         "and data only")
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
                     help=f"comma-separated suites the decision rule is chosen on, from {list(TUNING_SUITES)} "
                          f"(default {','.join(DEFAULT_TUNING_SUITES)})")
