@@ -233,8 +233,14 @@ def tiny_data(tmp_path_factory):
 def test_training_command_writes_a_loadable_detector(tmp_path, tiny_data, algo, teacher, channel_set):
     from train.supervised import run
     out = run(algo, str(tmp_path / "det"), teacher=teacher, minutes=0.05, data_scale=0.01, tune_scale=0.01,
-              data=tiny_data, dagger_rounds=1, channel_set=channel_set, log=lambda *a: None)
+              data=tiny_data, dagger_rounds=1, channel_set=channel_set, log=lambda *a: None,
+              torch_threads=1 if channel_set == "valve_residual" else 2)
     card = json.load(open(os.path.join(out, "detector.json")))
+    assert card["training"]["torch_threads"] == (1 if channel_set == "valve_residual" else 2)
+    schedules = card["training"]["schedule"] if algo == "dagger" else [card["training"]["schedule"]]
+    assert len(schedules) == (2 if algo == "dagger" else 1)
+    assert all(s["updates"] >= 1 and s["stopped_by"] in ("updates", "minutes") for s in schedules)
+    assert schedules[-1]["updates"] == card["training"]["updates"]  # the last round's updates
     assert card["algo"] == algo and card["teacher"] == teacher and card["data"]["flights"] >= 9
     assert card["training"]["channel_set"] == channel_set == card["architecture"].get("channel_set", "base")
     assert card["decision_rule"]["threshold"] > 0 and card["wall_time_s"]["total"] > 0
@@ -254,6 +260,9 @@ def test_training_command_refuses_bad_input(tmp_path):
         run("bc", str(tmp_path / "bc"), minutes=0.05)
     with pytest.raises(ValueError, match="--minutes"):
         run("supervised", str(tmp_path / "s"), minutes=0)
+    with pytest.raises(ValueError, match=r"--torch-threads must be an integer in \[1, 256\], got 0"):
+        run("supervised", str(tmp_path / "s"), torch_threads=0)
+    assert not (tmp_path / "s").exists()  # refused before anything is written
     with pytest.raises(ValueError, match="allowed"):
         run("ppo", str(tmp_path / "s"))
     with pytest.raises(ValueError, match="--mixture must be one of"):

@@ -9,7 +9,10 @@ What it does. The commands are the card's ``reproduce.commands`` (an ensemble's:
 the ensemble), or its ``command`` (a single detector). Only ``python -m train`` commands are run (a
 card is data, not a script). They run in ``--out``: their relative ``--out`` and ``--data`` folders
 land there. A command waits for every earlier command whose ``--out`` it names (an ensemble waits
-for its members); the others run ``--jobs`` at a time (default 2: members side by side on 2 cores).
+for its members); the others run ``--jobs`` at a time. The default is as many as the cores hold at
+the recipe's torch threads (``--torch-threads``, 2 when not given): one 2-thread member at a time on
+2 cores, where two of them side by side ran 6x slower in all (``python -m train.speed``); a
+``--jobs`` that asks for more threads than the cores is run, with a warning.
 Members that share a ``--data`` folder record its keep-flights once (``train.supervised.cached_flights``
 locks the cache file while it is written). ``--data DIR`` replaces every command's ``--data`` with an
 existing cache (the flights are then loaded, not recorded: the time is then of the training alone).
@@ -153,7 +156,16 @@ def _weight_difference(card_folder: str, built_folder: str) -> dict:
             "card_rule": rules[0], "built_rule": rules[1], "same_rule": rules[0] == rules[1]}
 
 
-def run(detector: str, out: str, jobs: int = 2, data: str | None = None, dry_run: bool = False, log=print) -> dict:
+def torch_threads(cmd: list[str]) -> int:
+    """The torch threads a recipe command trains with (the training commands' default 2, 1 for the
+    commands that combine trained networks in numpy)."""
+    if option(cmd, "--algo") not in SELF_CONTAINED_ALGOS:
+        return 1
+    v = option(cmd, "--torch-threads")
+    return int(v) if v is not None and v.isdigit() else 2
+
+
+def run(detector: str, out: str, jobs: int | None = None, data: str | None = None, dry_run: bool = False, log=print) -> dict:
     """Run ``detector``'s recipe in ``out`` (see the module docstring); the timing record."""
     from evaluate.outputs import atomic_write_json, check_output_dir
     card_path = os.path.join(detector, "detector.json")
@@ -162,6 +174,9 @@ def run(detector: str, out: str, jobs: int = 2, data: str | None = None, dry_run
     with open(card_path) as fh:
         card = json.load(fh)
     cmds = recipe(card, f"DETECTOR {detector!r}")
+    cores, threads = os.cpu_count() or 1, max(torch_threads(c) for c in cmds)
+    if jobs is None:
+        jobs = max(1, min(MAX_JOBS, cores // threads))
     if not (isinstance(jobs, int) and 1 <= jobs <= MAX_JOBS):
         raise ValueError(f"--jobs must be an integer in [1, {MAX_JOBS}], got {jobs!r}")
     if data is not None:
@@ -172,9 +187,13 @@ def run(detector: str, out: str, jobs: int = 2, data: str | None = None, dry_run
     if os.path.isdir(out) and os.listdir(out):
         raise ValueError(f"--out {out!r} is not empty; the recipe is run in a new or empty folder")
     deps = dependencies(cmds)
+    if jobs * threads > cores:
+        log(f"warning: --jobs {jobs} x {threads} torch threads is more threads than the {cores} cores; "
+            f"side by side they slow each other (python -m train.speed)")
     for j, c in enumerate(cmds):
         log(f"[{j}] {' '.join(c)}" + (f"   (after {sorted(deps[j])})" if deps[j] else ""))
-    record = {"detector": os.path.abspath(detector), "name": card.get("name"), "jobs": jobs, "data": data,
+    record = {"detector": os.path.abspath(detector), "name": card.get("name"), "jobs": jobs, "cores": cores,
+              "torch_threads": [torch_threads(c) for c in cmds], "data": data,
               "commands": [], "total_s": None, "status": "dry run" if dry_run else "running"}
     if dry_run:
         return record
@@ -247,7 +266,8 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("detector", metavar="DETECTOR", help="a detector folder whose card gives its commands")
     ap.add_argument("--out", required=True, metavar="DIR", help="a new or empty folder the recipe runs in")
-    ap.add_argument("--jobs", type=int, default=2, help="commands run side by side (default 2)")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="commands run side by side (default: the cores over the recipe's torch threads)")
     ap.add_argument("--data", metavar="DIR", help="an existing keep-flight cache to use instead of recording one")
     ap.add_argument("--dry-run", action="store_true", help="print the commands and their order, run nothing")
     a = ap.parse_args(argv)

@@ -137,6 +137,9 @@ def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", required=True, choices=(algo,))
     add_arguments(ap)
+    ap.add_argument("--torch-threads", type=int, default=2,
+                    help="torch's threads for the optimisation (default 2). The weights depend on it; two "
+                         "1-thread trainings side by side outrun two 2-thread ones on 2 cores (python -m train.speed)")
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
                     help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
     ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
@@ -185,7 +188,8 @@ def choose_rule(traces, tune_fl: D.Flights, log=print):
 def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, data: str | None = None,
         data_scale: float = 1.0, seed: int = 0, dagger_rounds: int = 2, command: list[str] | None = None,
         tune_scale: float = 1.0, window_frames: int = 250, mirror_augment: bool = True, updates: int = 100_000,
-        mixture: str = "standard", tuning_suites=DEFAULT_TUNING_SUITES, channel_set: str = "base", log=print) -> str:
+        mixture: str = "standard", tuning_suites=DEFAULT_TUNING_SUITES, channel_set: str = "base",
+        torch_threads: int = 2, log=print) -> str:
     if algo not in LEARNED_ALGOS:
         raise ValueError(f"--algo: {algo!r} is not a learned-detector algorithm; allowed: {list(LEARNED_ALGOS)}")
     if algo in ("bc", "dagger") and not teacher:
@@ -201,6 +205,8 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         raise ValueError(f"--updates must be an integer in [1, 10000000], got {updates!r}")
     if channel_set not in CHANNEL_SETS:
         raise ValueError(f"--channel-set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
+    if not (isinstance(torch_threads, int) and 1 <= torch_threads <= 256):
+        raise ValueError(f"--torch-threads must be an integer in [1, 256], got {torch_threads!r}")
     w_min = D.min_window_frames()
     if not (isinstance(window_frames, int) and w_min <= window_frames <= 5000):
         raise ValueError(f"--window-frames must be an integer in [{w_min}, 5000] (computer frames of 2 ms), "
@@ -238,7 +244,7 @@ def run(algo: str, out: str, teacher: str | None = None, minutes: float = 15.0, 
         labels = teacher_labels(train_fl, teacher)
     cfg = D.TrainConfig(minutes=float(minutes) / (1 + (dagger_rounds if algo == "dagger" else 0)), seed=seed,
                         window_frames=int(window_frames), mirror_augment=bool(mirror_augment),
-                        max_updates=int(updates), channel_set=channel_set)
+                        max_updates=int(updates), channel_set=channel_set, torch_threads=torch_threads)
     log(f"[3/4] training ({cfg.minutes:.1f} min per round)")
     net, arch, curve, schedule = D.train_network(train_fl, labels, cfg, log=log)
     schedules = [schedule]
@@ -305,6 +311,9 @@ def main(argv: list[str]) -> int:
                     help="the optimiser updates the learning-rate schedule runs over (default 100000; fewer when "
                          "--minutes holds fewer); with a --minutes that holds them, the run depends on the seed "
                          "and data only")
+    ap.add_argument("--torch-threads", type=int, default=2,
+                    help="torch's threads for the optimisation (default 2). The weights depend on it; two "
+                         "1-thread trainings side by side outrun two 2-thread ones on 2 cores (python -m train.speed)")
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
                     help=f"comma-separated suites the decision rule is chosen on, from {list(TUNING_SUITES)} "
                          f"(default {','.join(DEFAULT_TUNING_SUITES)})")
@@ -313,7 +322,8 @@ def main(argv: list[str]) -> int:
     try:
         run(a.algo, a.out, a.teacher, a.minutes, a.data, a.data_scale, a.seed, a.dagger_rounds,
             ["python", "-m", "train", *argv], window_frames=a.window_frames, mirror_augment=not a.no_mirror,
-            updates=a.updates, mixture=a.mixture, tuning_suites=a.tuning_suites, channel_set=a.channel_set)
+            updates=a.updates, mixture=a.mixture, tuning_suites=a.tuning_suites, channel_set=a.channel_set,
+            torch_threads=a.torch_threads)
     except ValueError as exc:
         print(f"python -m train: error: {exc}", file=sys.stderr)
         return 2
