@@ -41,48 +41,68 @@ def _inputs(window, arch):
     return input_channels(window, arch.get("channel_set", "base"))
 
 
-class _Clock:
-    """A wall clock that returns ``values`` on successive calls, then the last one forever."""
-    def __init__(self, *values):
-        self.values, self.calls = list(values), 0
+class _FakeTime:
+    """A wall clock moved by the optimiser: every AdamW step (the calibration's and the run's)
+    takes ``dt`` seconds, and ``jumps`` adds seconds after a given step; the learning rate of every
+    step is recorded. Independent of how often the training reads the clock."""
+    def __init__(self, dt: float, jumps: dict | None = None):
+        self.t, self.dt, self.steps, self.jumps, self.lrs = 0.0, dt, 0, dict(jumps or {}), []
 
     def __call__(self):
-        self.calls += 1
-        return self.values[min(self.calls, len(self.values)) - 1]
+        return self.t
 
 
-def _train(flights, clock, updates: int, minutes: float):
+def _train(flights, monkeypatch, clock: _FakeTime, updates: int, minutes: float):
+    real_step = torch.optim.AdamW.step
+
+    def step(opt, *a, **k):
+        clock.lrs.append(opt.param_groups[0]["lr"])
+        clock.steps += 1
+        clock.t += clock.dt + clock.jumps.get(clock.steps, 0.0)
+        return real_step(opt, *a, **k)
+    monkeypatch.setattr(torch.optim.AdamW, "step", step)
     cfg = D.TrainConfig(window_frames=125, batch_size=64, max_updates=updates, minutes=minutes, seed=5)
     net, _arch, curve, schedule = D.train_network(flights[1], D.step_labels(flights[1])[1], cfg,
                                                   log=lambda *a: None, clock=clock)
+    monkeypatch.setattr(torch.optim.AdamW, "step", real_step)
+    schedule = {k: v for k, v in schedule.items() if k != "loop_s"}
     return net.export(), curve, schedule
 
 
-def test_training_schedule_is_fixed_before_the_first_update(flights):
+def test_training_schedule_is_fixed_before_the_first_update(flights, monkeypatch):
     """The weights depend on the seed and the data, not on the clock: a run whose wall clock jumps
-    by two thirds of the budget mid-run is the run whose clock stood still. A budget that holds
-    fewer updates than asked (here 20 at the rate the clock shows during the throw-away calibration)
-    becomes the schedule's horizon, and asking for that many updates repeats the run exactly; a
-    budget that runs out mid-run ends it and says so."""
-    n = D.CALIBRATION_UPDATES + 16
-    still, _c, s_still = _train(flights, _Clock(0.0, 0.0, 0.01), n, minutes=10)
-    jump = _Clock(0.0, 0.0, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 400.0)
-    jumped, _c, s_jump = _train(flights, jump, n, minutes=10)
-    assert jump.calls > 9  # the jump came inside the run
-    assert s_still == s_jump == {"horizon_updates": n, "updates": n, "stopped_by": "updates",
-                                 "calibrated_updates_per_s": s_still["calibrated_updates_per_s"]}
-    assert all(np.array_equal(still[k], jumped[k]) for k in still)
-    # 22 timed calibration updates in 1 s, 1 s of a 2-s budget left: 0.95 * 22 = 20 updates
-    fitted, curve, s_fit = _train(flights, _Clock(0.0, 0.0, 1.0), n, minutes=2 / 60)
-    assert s_fit == {"horizon_updates": 20, "updates": 20, "stopped_by": "updates", "calibrated_updates_per_s": 22.0}
-    assert curve[-1]["update"] == 20
-    again, _c, s_again = _train(flights, _Clock(0.0), 20, minutes=10)
+    by two thirds of the budget mid-run is the run whose clock ran evenly, and every update's
+    learning rate is the cosine over the horizon. A budget that holds fewer updates than asked
+    becomes the horizon, and asking for that many repeats the run exactly; a budget that runs out
+    mid-run ends it and says so."""
+    import math
+    cal, n = D.CALIBRATION_UPDATES, D.CALIBRATION_UPDATES + 16
+
+    def rates(h):
+        return [2e-3 * 0.5 * (1 + math.cos(math.pi * (u / h))) for u in range(h)]
+    even = _FakeTime(0.01)
+    w_even, _c, s_even = _train(flights, monkeypatch, even, n, minutes=10)
+    jump = _FakeTime(0.01, {cal + 5: 400.0})  # 400 s of a 600-s budget, 5 updates into the run
+    w_jump, _c, s_jump = _train(flights, monkeypatch, jump, n, minutes=10)
+    assert s_even == s_jump == {"horizon_updates": n, "updates": n, "stopped_by": "updates",
+                                "calibrated_updates_per_s": 100.0}
+    assert all(np.array_equal(w_even[k], w_jump[k]) for k in w_even)
+    assert even.lrs[cal:] == jump.lrs[cal:] == rates(n)  # exactly, the formula of the shipped runs
+    assert even.lrs[:cal] == [2e-3] * cal  # the throw-away calibration
+    # 20 updates/s measured, 1.1 s of a 2.3-s budget left after the calibration: 0.95 * 22 -> 20
+    fit_clock = _FakeTime(0.05)
+    fitted, curve, s_fit = _train(flights, monkeypatch, fit_clock, n, minutes=2.3 / 60)
+    assert s_fit == {"horizon_updates": 20, "updates": 20, "stopped_by": "updates", "calibrated_updates_per_s": 20.0}
+    assert curve[-1]["update"] == 20 and fit_clock.lrs[cal:] == rates(20)
+    again, _c, s_again = _train(flights, monkeypatch, _FakeTime(0.01), 20, minutes=10)
     assert s_again["horizon_updates"] == 20 and s_again["calibrated_updates_per_s"] is None  # too few to time
     assert all(np.array_equal(fitted[k], again[k]) for k in fitted)
-    assert not all(np.array_equal(fitted[k], still[k]) for k in fitted)
-    _w, curve, s_out = _train(flights, _Clock(0.0, 0.0, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 700.0), n, minutes=10)
-    assert s_out["stopped_by"] == "minutes" and 0 < s_out["updates"] < n == s_out["horizon_updates"]
-    assert curve[-1]["update"] == s_out["updates"]
+    assert not all(np.array_equal(fitted[k], w_even[k]) for k in fitted)
+    _w, curve, s_out = _train(flights, monkeypatch, _FakeTime(0.01, {cal + 3: 700.0}), n, minutes=10)
+    assert (s_out["stopped_by"], s_out["updates"], s_out["horizon_updates"]) == ("minutes", 3, n)
+    assert curve[-1]["update"] == 3
+    _w, _c, s_one = _train(flights, monkeypatch, _FakeTime(100.0), n, minutes=0.5)  # spent by the calibration
+    assert (s_one["horizon_updates"], s_one["updates"]) == (1, 1)  # still one update, not an untrained network
 
 
 def test_numpy_forward_is_the_torch_network(flights, net_and_weights):
@@ -441,6 +461,16 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     n_bad = sum(loose["replay_row"][k] for k in ("false_passivations", "wrong_lane", "early_passivations"))
     assert n_bad > 0 and len(loose["cases"]) >= n_bad
     assert sum(c["false_passivation"] for c in loose["cases"]) == loose["replay_row"]["false_passivations"]
+    acted = [c for c in loose["cases"] if c["false_passivation"] or c["wrong_lane"] or c["early_passivation"]]
+    assert acted and all(c["action_s"] is not None and c["action_lane"] in (1, 2) and c["budget_used_at_action"] >= 0
+                         for c in acted)
+    spent = loose["healthy_flights_spent_kept"]
+    fl = D.Flights.load(str(tmp_path / "cases_smoke.npz"))
+    assert spent == {"flights": int(((fl.lane == 0) & (fl.budget.max(axis=1) >= 1.0)).sum()),
+                     "by_family": {"smoke": spent["flights"]}}
+    healthy_fp = [c for c in acted if c["false_passivation"]]
+    i = [int(np.flatnonzero(fl.seeds == c["seed"])[0]) for c in healthy_fp]
+    assert all(c["budget_used_at_action"] <= fl.budget[j].max() + 1e-9 for c, j in zip(healthy_fp, i))
     fam = suite_families("stress", suite_scenarios("stress"))
     assert fam[0] == "rate_limit" and fam[-1] == "spring_manoeuvre" and fam.count("hf_solid") == 100
     assert suite_families("wide_dev", suite_scenarios("wide_dev"))[-1] == "spring_wide"

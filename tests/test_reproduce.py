@@ -55,10 +55,10 @@ def test_recipe_order_and_refusals(tmp_path):
 
 
 def test_default_jobs_fit_the_recipes_torch_threads_in_the_cores(tmp_path, monkeypatch):
-    """Two 2-thread trainings side by side on 2 cores ran 6x slower in all than one (train.speed):
+    """Two 2-thread trainings side by side on 2 cores ran 4.5-6.7x slower in all than one (train.speed):
     by default the recipe runs as many commands at a time as the cores hold at its threads, and an
     explicit --jobs that oversubscribes them is run with a warning."""
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(RP, "usable_cores", lambda: 2)
     assert [RP.torch_threads(c) for c in RP.recipe({"reproduce": {"commands": TINY}})] == [2, 2, 1]
     one = [c.replace("--seed", "--torch-threads 1 --seed") if "supervised" in c else c for c in TINY]
     for cmds, jobs in ((TINY, 1), (one, 2)):
@@ -68,7 +68,11 @@ def test_default_jobs_fit_the_recipes_torch_threads_in_the_cores(tmp_path, monke
     lines = []
     rec = RP.run(_card(tmp_path / "c1", TINY), str(tmp_path / "o"), jobs=2, dry_run=True, log=lines.append)
     assert rec["jobs"] == 2 and rec["torch_threads"] == [2, 2, 1]
-    assert any(x.startswith("warning: --jobs 2 x 2 torch threads is more threads than the 2 cores") for x in lines)
+    assert any(x.startswith("warning: --jobs 2 x 2 torch threads is more threads than the 2 core(s)") for x in lines)
+    bad = [c.replace("--seed 0", "--torch-threads 0 --seed 0") for c in TINY]
+    with pytest.raises(ValueError, match=r"has --torch-threads '0'; allowed: an integer >= 1"):
+        RP.run(_card(tmp_path / "bad", bad), str(tmp_path / "ob"), log=lambda *a: None)
+    assert not os.path.exists(tmp_path / "ob")
 
 
 def test_cache_is_recorded_once_by_runs_side_by_side(tmp_path):

@@ -352,31 +352,40 @@ SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 def test_shipped_policy_is_bit_identical_to_the_pickle_loader():
     """tests/data/shipped_policy_reference.json was recorded at 86504e5 with SB3's PPO.load and the
     pickled vecnormalize.pkl: the safe loader (zip read here, vecnormalize.json) gives the same
-    actions and the same float32 action probabilities at every step of 5 dev flights."""
+    actions at every step of 5 dev flights, and float32 action probabilities bit-identical to SB3's
+    own PPO.load of the same zip on this machine. Against the recorded probabilities (another CPU)
+    they agree to 1e-5 relative: torch's float32 kernels differ across CPUs in the last bits (up to
+    3.8e-6 relative seen on an AVX-512 machine); where the first 40 are bit-identical to the recording,
+    every step's are (the recorded hash)."""
     pytest.importorskip("stable_baselines3")
     import hashlib
 
     from evaluate.benchmark.suites import suite_scenarios
     from monitors.policy import PolicyMonitor
     ref = json.load(open(os.path.join(os.path.dirname(__file__), "data", "shipped_policy_reference.json")))
+    from stable_baselines3 import PPO
     m = PolicyMonitor(os.path.join(SHIPPED, "model.zip"))
+    sb3 = PPO.load(os.path.join(SHIPPED, "model.zip"), device="cpu")  # our own shipped file, in a test
     env, scs = ElevatorOMFEnv(), suite_scenarios("dev")
     for f in ref["flights"]:
         sc = scs[f["dev_index"]]
         assert sc.seed == f["seed"]
         obs, _ = env.reset(options={"scenario": sc})
         m.reset(sc.seed)
-        acts, probs = [], []
+        acts, probs, probs_sb3 = [], [], []
         while True:
             o = m.adapter(obs)
             probs.append(_probs(m.model, o[None])[0])
+            probs_sb3.append(_probs(sb3, o[None])[0])
             acts.append(int(m.model.predict(o, deterministic=True)[0]))
             obs, _r, term, trunc, _ = env.step(acts[-1])
             if term or trunc:
                 break
         assert acts == f["actions"]
-        assert [[float(x) for x in p] for p in probs[:40]] == f["probs_first_40"]
-        assert hashlib.sha256(np.asarray(probs, np.float32).tobytes()).hexdigest() == f["probs_float32_sha256"]
+        assert np.array_equal(np.asarray(probs), np.asarray(probs_sb3))  # the same policy as SB3's loader builds
+        np.testing.assert_allclose(np.asarray(probs[:40], np.float64), f["probs_first_40"], rtol=1e-5, atol=0)
+        if np.array_equal(np.asarray(probs[:40], np.float64), f["probs_first_40"]):  # the recording CPU's numerics
+            assert hashlib.sha256(np.asarray(probs, np.float32).tobytes()).hexdigest() == f["probs_float32_sha256"]
     assert any(sum(f["actions"]) for f in ref["flights"]) and any(not sum(f["actions"]) for f in ref["flights"])
 
 

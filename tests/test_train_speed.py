@@ -20,7 +20,8 @@ def test_measure_times_each_layout_in_processes_started_together(tmp_path):
     assert [len(r["updates_per_s_each"]) for r in rows] == [1, 2]
     assert all(x > 0 for r in rows for x in r["updates_per_s_each"])
     assert rows[0]["ratio_to_one_training_on_all_cores"] == 1.0
-    assert rows[1]["updates_per_s_in_all"] == pytest.approx(sum(rows[1]["updates_per_s_each"]), abs=0.02)
+    # in all: over the span of both loops, so at most the sum of the two rates
+    assert 0 < rows[1]["updates_per_s_in_all"] <= sum(rows[1]["updates_per_s_each"]) + 0.02
     assert out["fastest"]["processes"] in (1, 2)
 
 
@@ -32,3 +33,19 @@ def test_speed_refuses_bad_input_before_any_work(tmp_path, capsys):
     (tmp_path / "d").mkdir()
     assert S.main(["--json", str(tmp_path / "d")]) == 2
     assert "--json" in capsys.readouterr().err
+
+
+def test_a_failing_training_is_an_error_not_a_hang(tmp_path, monkeypatch):
+    """A training that cannot start breaks the layout's barrier and is reported, named by its layout."""
+    def broken_load(path):
+        raise OSError("no such flights")
+    import train.detector as D
+    monkeypatch.setattr(D.Flights, "load", staticmethod(broken_load))
+    import multiprocessing as mp
+    ctx = mp.get_context("fork")  # the patch reaches a forked child only
+    barrier, queue = ctx.Barrier(2), ctx.Queue()
+    procs = [ctx.Process(target=S._train, args=("x", "base", 1, 30, barrier, queue)) for _ in range(2)]
+    for p in procs:
+        p.start()
+    with pytest.raises(RuntimeError, match=r"layout 2 x 1 failed: OSError: no such flights"):
+        S._spans(procs, queue, "2 x 1")

@@ -5,7 +5,10 @@ Analysis only, after a detector has been chosen (it tunes nothing): the suite's 
 replayed with the detector's own rule (``train.detector.replay_outcomes``), and every damaging OMF
 not caught, every wrong-lane, early and false passivation is listed with its family, OMF, onset,
 the time the keep flight spent its budget and whether that was before the onset (no monitor can
-then catch it without an early passivation). The replay stops the budget at the passivation, so
+then catch it without an early passivation), and when the rule acted, on which lane and with how
+much of the budget used. The suite's healthy flights whose keep-flight spends its budget with no
+OMF at all (the two healthy actuators' force fight alone) are counted by family: there keeping
+both actuators spends the budget, and passivating one is still a false passivation. The replay stops the budget at the passivation, so
 budget that one actuator spends alone after a right passivation is not seen here; the benchmark
 (the env flown to its end) counts that flight as missed.
 """
@@ -57,18 +60,25 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
         if (o["damaging"] and not caught(o)) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
             spent = np.flatnonzero(fl.budget[i] >= 1.0)
             t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
+            k, lane = D.first_action(traces[i], rule)
             rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": o["damaging"],
                          "onset_s": o["onset_s"], "frequency_hz": o["frequency_hz"], "amplitude": o["amplitude"],
                          "keep_spent_at_s": t_spent,
                          "spent_before_onset": bool(t_spent is not None and o["onset_s"] is not None
                                                     and t_spent <= o["onset_s"]),
                          "detection_time_s": o["detection_time_s"], "wrong_lane": o["wrong_lane"],
-                         "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"]})
+                         "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"],
+                         "action_s": None if k < 0 else round(float(k * dt), 3), "action_lane": int(lane),
+                         "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, min(k, fl.budget.shape[1] - 1)]), 4)})
     row = D.replay(traces, fl, rule)
+    spent_healthy = (fl.lane == 0) & (fl.budget.max(axis=1) >= 1.0)
     keys = ("damaging_detected", "damaging_total", "omf_detected", "omf_total", "false_passivations",
             "healthy_flights", "wrong_lane", "early_passivations")
     return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
-            "replay_row": {k: row[k] for k in keys}, "cases": rows}
+            "replay_row": {k: row[k] for k in keys},
+            "healthy_flights_spent_kept": {"flights": int(spent_healthy.sum()), "by_family": {
+                f: int(np.sum(spent_healthy & (np.asarray(family) == f))) for f in sorted(set(family))}},
+            "cases": rows}
 
 
 def suite_analysis_main(argv, prog: str, description: str, add_arguments, compute, lines) -> int:
@@ -101,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     return suite_analysis_main(argv, "python -m train.cases", __doc__,
                                lambda ap: ap.add_argument("detector", metavar="DETECTOR"),
                                lambda a: cases(a.detector, a.suite, a.data),
-                               lambda out: [out["replay_row"], *out["cases"]])
+                               lambda out: [out["replay_row"], out["healthy_flights_spent_kept"], *out["cases"]])
 
 
 if __name__ == "__main__":

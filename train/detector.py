@@ -269,6 +269,12 @@ def min_window_frames(strides=STRIDES, k: int = KERNEL) -> int:
     return t
 
 
+def cosine_rate(rate0: float, u: int, horizon: int) -> float:
+    """The learning rate of update ``u`` (0-based) of ``horizon``: a cosine from ``rate0`` to 0. The
+    fraction is formed first, as the detectors shipped before the fixed horizon were trained."""
+    return rate0 * 0.5 * (1 + math.cos(math.pi * (u / horizon)))
+
+
 CALIBRATION_UPDATES = 24  # throw-away updates that measure the rate before a run (when it has more updates)
 BUDGET_MARGIN = 0.95  # the share of the wall-clock budget the horizon plans to fill
 
@@ -293,20 +299,34 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
                   log=print, start: tuple | None = None, clock=time.perf_counter) -> tuple[object, dict, list[dict], dict]:
     """Cross-entropy on (window, label) pairs drawn uniformly over flights and decision steps, each
     batch half lane-mirrored. ``labels`` (F, steps) is the class per decision step (-1: not used).
-    ``start`` = (net, arch) continues training that network instead of a new one.
+    ``start`` = (net, arch) continues training that network instead of a new one. Torch runs on
+    ``cfg.torch_threads`` threads (part of the numerics); the process's own count is restored after.
 
-    The learning rate follows a cosine over a horizon of updates fixed before the first update, so
-    the weights depend on the seed and the data only, never on how fast the machine ran: the horizon
-    is ``cfg.max_updates``, or fewer when the wall-clock budget ``cfg.minutes`` at the rate measured on
-    a throw-away copy of the network holds fewer (``--updates H`` with a larger ``--minutes`` repeats
-    such a run exactly). The budget still ends a run that slows down later; the returned schedule
-    (``horizon_updates``, ``updates``, ``stopped_by``) says which ended it. ``clock`` (seconds) is
-    the wall clock the budget is read from."""
+    The learning rate follows a cosine over a horizon of updates fixed before the first update
+    (:func:`cosine_rate`): ``cfg.max_updates``, or fewer when the wall-clock budget ``cfg.minutes``
+    at the rate measured on a throw-away copy of the network holds fewer. With a budget that holds
+    ``cfg.max_updates`` the weights depend on the seed, the data and the thread count only, never on
+    how fast the machine ran; a budget-set horizon is repeated exactly by ``--updates H`` with a
+    larger ``--minutes``. At least one update is made. The budget still ends a run that slows down
+    later; the returned schedule (``horizon_updates``, ``updates``, ``stopped_by``,
+    ``calibrated_updates_per_s``, ``loop_s``) says which ended it. ``clock`` (seconds) is the wall
+    clock the budget is read from."""
+    import torch
+    before = torch.get_num_threads()
+    torch.set_num_threads(cfg.torch_threads)
+    try:
+        return _train_network(fl, labels, cfg, val, log, start, clock)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[Flights, np.ndarray] | None,
+                   log, start: tuple | None, clock) -> tuple[object, dict, list[dict], dict]:
+    """The optimisation of :func:`train_network`, on the threads it set."""
     import copy
 
     import torch
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.torch_threads)
     rng = np.random.default_rng(cfg.seed)
     net, arch = start if start is not None else build_network(cfg.window_frames, channel_set=cfg.channel_set)
     channel_set = arch_channels(arch)[0]
@@ -354,18 +374,18 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
         fit = max(1, int(BUDGET_MARGIN * rate * left_s))
         if fit < horizon:
             log(f"  {cfg.minutes:g} min at {rate:.1f} updates/s hold {fit} updates: the schedule's horizon "
-                f"(of --updates {horizon}); --updates {fit} repeats this run")
+                f"(of --updates {horizon}); --updates {fit} with a --minutes that holds them repeats this run")
             horizon = fit
         del probe, opt_probe
     opt = adamw(net)
     curve, running, u, stopped_by = [], None, 0, "updates"
     t0 = clock()
     while u < horizon:
-        if clock() - t_cal >= budget_s:
+        if u and clock() - t_cal >= budget_s:  # at least one update, however small the budget
             stopped_by = "minutes"
             log(f"  the {cfg.minutes:g}-minute budget ended the run at update {u} of {horizon}")
             break
-        lv = update(net, opt, rng, cfg.learning_rate * 0.5 * (1 + math.cos(math.pi * u / horizon)))  # cosine decay
+        lv = update(net, opt, rng, cosine_rate(cfg.learning_rate, u, horizon))
         running = lv if running is None else 0.98 * running + 0.02 * lv
         u += 1
         if u % 200 == 0:
@@ -377,7 +397,8 @@ def train_network(fl: Flights, labels: np.ndarray, cfg: TrainConfig, val: tuple[
     if u and (not curve or curve[-1]["update"] != u):  # the last update, whatever the logging cadence
         curve.append({"update": u, "wall_s": round(clock() - t0, 1), "loss": round(running, 5)})
     schedule = {"horizon_updates": horizon, "updates": u, "stopped_by": stopped_by,
-                "calibrated_updates_per_s": None if rate is None else round(rate, 2)}
+                "calibrated_updates_per_s": None if rate is None else round(rate, 2),
+                "loop_s": round(clock() - t0, 4)}
     return net, arch, curve, schedule
 
 

@@ -11,7 +11,7 @@ card is data, not a script). They run in ``--out``: their relative ``--out`` and
 land there. A command waits for every earlier command whose ``--out`` it names (an ensemble waits
 for its members); the others run ``--jobs`` at a time. The default is as many as the cores hold at
 the recipe's torch threads (``--torch-threads``, 2 when not given): one 2-thread member at a time on
-2 cores, where two of them side by side ran 6x slower in all (``python -m train.speed``); a
+2 cores, where two of them side by side ran 4.5-6.7x slower in all (``python -m train.speed``); a
 ``--jobs`` that asks for more threads than the cores is run, with a warning.
 Members that share a ``--data`` folder record its keep-flights once (``train.supervised.cached_flights``
 locks the cache file while it is written). ``--data DIR`` replaces every command's ``--data`` with an
@@ -158,11 +158,23 @@ def _weight_difference(card_folder: str, built_folder: str) -> dict:
 
 def torch_threads(cmd: list[str]) -> int:
     """The torch threads a recipe command trains with (the training commands' default 2, 1 for the
-    commands that combine trained networks in numpy)."""
+    commands that combine trained networks in numpy); ValueError for a value that is not one."""
     if option(cmd, "--algo") not in SELF_CONTAINED_ALGOS:
         return 1
     v = option(cmd, "--torch-threads")
-    return int(v) if v is not None and v.isdigit() else 2
+    if v is None:
+        return 2
+    if not (v.isdigit() and int(v) >= 1):
+        raise ValueError(f"the card's command {' '.join(cmd)!r} has --torch-threads {v!r}; allowed: an integer >= 1")
+    return int(v)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def run(detector: str, out: str, jobs: int | None = None, data: str | None = None, dry_run: bool = False, log=print) -> dict:
@@ -174,7 +186,12 @@ def run(detector: str, out: str, jobs: int | None = None, data: str | None = Non
     with open(card_path) as fh:
         card = json.load(fh)
     cmds = recipe(card, f"DETECTOR {detector!r}")
-    cores, threads = os.cpu_count() or 1, max(torch_threads(c) for c in cmds)
+    cores = usable_cores()
+    try:
+        threads = max(torch_threads(c) for c in cmds)
+    except ValueError as exc:
+        raise ValueError(f"DETECTOR {detector!r}: {exc}") from None
+    asked = jobs is not None
     if jobs is None:
         jobs = max(1, min(MAX_JOBS, cores // threads))
     if not (isinstance(jobs, int) and 1 <= jobs <= MAX_JOBS):
@@ -188,8 +205,8 @@ def run(detector: str, out: str, jobs: int | None = None, data: str | None = Non
         raise ValueError(f"--out {out!r} is not empty; the recipe is run in a new or empty folder")
     deps = dependencies(cmds)
     if jobs * threads > cores:
-        log(f"warning: --jobs {jobs} x {threads} torch threads is more threads than the {cores} cores; "
-            f"side by side they slow each other (python -m train.speed)")
+        log(f"warning: {f'--jobs {jobs}' if asked else 'one command at a time'} x {threads} torch threads is more "
+            f"threads than the {cores} core(s); side by side they slow each other (python -m train.speed)")
     for j, c in enumerate(cmds):
         log(f"[{j}] {' '.join(c)}" + (f"   (after {sorted(deps[j])})" if deps[j] else ""))
     record = {"detector": os.path.abspath(detector), "name": card.get("name"), "jobs": jobs, "cores": cores,

@@ -11,8 +11,10 @@ numbers a recipe's ``--jobs`` and ``--torch-threads`` are chosen from.
 How. Each training is ``train.detector.train_network`` itself (the sampling of windows, the input
 channels, the lane mirror, the forward and backward passes and AdamW) for ``--updates`` updates on
 the keep-flights of the ``smoke`` suite (flown once; the cost of an update does not depend on
-how many flights it draws from), in processes started together; the rate is the updates over the
-training loop's own wall time (its curve), the throw-away calibration before it excluded.
+how many flights it draws from), in processes started together (a barrier). A training's rate is
+its updates over its loop's own time (``schedule.loop_s``; the throw-away calibration before it
+excluded); the rate in all is every update of the layout over the time from the first loop's
+start to the last one's end.
 """
 from __future__ import annotations
 
@@ -20,8 +22,9 @@ import argparse
 import os
 import sys
 import tempfile
+import time
 
-CHANNEL_SETS = ("base", "valve_residual")
+from monitors.learned import CHANNEL_SETS
 
 
 def layouts(cores: int) -> list[tuple[int, int]]:
@@ -37,16 +40,43 @@ def layouts(cores: int) -> list[tuple[int, int]]:
 
 
 def _train(path: str, channel_set: str, threads: int, updates: int, barrier, queue) -> None:
-    import numpy as np
+    """One training of the layout: ("ok", (loop start, loop end)) on the machine's monotonic clock,
+    or ("error", what), on ``queue``; a failure breaks the barrier, so that the others do not wait."""
+    try:
+        from train import detector as D
+        fl = D.Flights.load(path)
+        cfg = D.TrainConfig(window_frames=125, max_updates=updates, minutes=600, seed=0, torch_threads=threads,
+                            channel_set=channel_set)
+        labels = D.step_labels(fl)[1]
+        barrier.wait(timeout=600)
+        _net, _arch, _curve, schedule = D.train_network(fl, labels, cfg, log=lambda *a: None)
+        end = time.perf_counter()  # CLOCK_MONOTONIC: one clock for every process of the machine
+        queue.put(("ok", (end - schedule["loop_s"], end)))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises
+        barrier.abort()
+        queue.put(("error", f"{type(exc).__name__}: {exc}"))
 
-    from train import detector as D
-    fl = D.Flights.load(path)
-    cfg = D.TrainConfig(window_frames=125, max_updates=updates, minutes=600, seed=0, torch_threads=threads,
-                        channel_set=channel_set)
-    labels = D.step_labels(fl)[1]
-    barrier.wait()
-    _net, _arch, curve, _s = D.train_network(fl, labels, cfg, log=lambda *a: None)
-    queue.put(updates / max(curve[-1]["wall_s"], 1e-9) if curve else float(np.nan))
+
+def _spans(procs, queue, what: str) -> list[tuple[float, float]]:
+    """The (start, end) of each of the layout's training loops; RuntimeError naming ``what`` when
+    one fails or dies."""
+    import queue as queues
+    got = []
+    while len(got) < len(procs):
+        try:
+            got.append(queue.get(timeout=1.0))
+        except queues.Empty:
+            if not any(p.is_alive() for p in procs) and queue.empty():
+                break
+    for p in procs:
+        p.join(timeout=10)
+        if p.is_alive():
+            p.terminate()
+    errors = [m for k, m in got if k != "ok"]
+    if errors or len(got) < len(procs):
+        raise RuntimeError(f"train.speed: a training of the layout {what} failed: "
+                           f"{errors[0] if errors else 'it exited without a result'}")
+    return [span for _k, span in got]
 
 
 def measure(updates: int = 150, channel_set: str = "valve_residual", cores: int | None = None, log=print) -> dict:
@@ -69,12 +99,14 @@ def measure(updates: int = 150, channel_set: str = "valve_residual", cores: int 
             procs = [ctx.Process(target=_train, args=(path, channel_set, t, updates, barrier, queue)) for _ in range(p)]
             for pr in procs:
                 pr.start()
-            rates = sorted(queue.get() for _ in procs)
-            for pr in procs:
-                pr.join()
+            spans = _spans(procs, queue, f"{p} x {t}")
+            rates = sorted(updates / max(b - a, 1e-9) for a, b in spans)
+            # in all: every update over the time from the first loop's start to the last one's end (a
+            # training that ends early leaves the cores to the others; a sum of rates would count it twice)
+            in_all = p * updates / max(max(b for _a, b in spans) - min(a for a, _b in spans), 1e-9)
             rows.append({"processes": p, "torch_threads": t, "threads_in_all": p * t,
-                         "updates_per_s_each": [round(r, 2) for r in rates], "updates_per_s_in_all": round(sum(rates), 2)})
-            log(f"  {p} x {t} thread(s): {sum(rates):6.1f} updates/s in all ({', '.join(f'{r:.1f}' for r in rates)})")
+                         "updates_per_s_each": [round(r, 2) for r in rates], "updates_per_s_in_all": round(in_all, 2)})
+            log(f"  {p} x {t} thread(s): {in_all:6.1f} updates/s in all ({', '.join(f'{r:.1f}' for r in rates)})")
     base = rows[0]["updates_per_s_in_all"]
     for r in rows:
         r["ratio_to_one_training_on_all_cores"] = round(r["updates_per_s_in_all"] / base, 3)

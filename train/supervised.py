@@ -137,9 +137,6 @@ def tuning_tool_main(argv: list[str], algo: str, description: str, add_arguments
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", required=True, choices=(algo,))
     add_arguments(ap)
-    ap.add_argument("--torch-threads", type=int, default=2,
-                    help="torch's threads for the optimisation (default 2). The weights depend on it; two "
-                         "1-thread trainings side by side outrun two 2-thread ones on 2 cores (python -m train.speed)")
     ap.add_argument("--tuning-suites", default=",".join(DEFAULT_TUNING_SUITES),
                     help="comma-separated suites the rule is chosen on: dev, stress_dev, wide_dev")
     ap.add_argument("--data", metavar="DIR", help="cache of the tuning keep-flights (.npz)")
