@@ -55,7 +55,7 @@ def test_recipe_order_and_refusals(tmp_path):
 
 
 def test_default_jobs_fit_the_recipes_torch_threads_in_the_cores(tmp_path, monkeypatch):
-    """Two 2-thread trainings side by side on 2 cores ran 4.5-6.7x slower in all than one (train.speed):
+    """Two 2-thread trainings side by side on 2 cores ran 6-8x slower in all than one (train.speed):
     by default the recipe runs as many commands at a time as the cores hold at its threads, and an
     explicit --jobs that oversubscribes them is run with a warning."""
     monkeypatch.setattr(RP, "usable_cores", lambda: 2)

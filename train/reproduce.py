@@ -11,7 +11,7 @@ card is data, not a script). They run in ``--out``: their relative ``--out`` and
 land there. A command waits for every earlier command whose ``--out`` it names (an ensemble waits
 for its members); the others run ``--jobs`` at a time. The default is as many as the cores hold at
 the recipe's torch threads (``--torch-threads``, 2 when not given): one 2-thread member at a time on
-2 cores, where two of them side by side ran 4.5-6.7x slower in all (``python -m train.speed``); a
+2 cores, where two of them side by side ran 6-8x slower in all (``python -m train.speed``); a
 ``--jobs`` that asks for more threads than the cores is run, with a warning.
 Members that share a ``--data`` folder record its keep-flights once (``train.supervised.cached_flights``
 locks the cache file while it is written). ``--data DIR`` replaces every command's ``--data`` with an
