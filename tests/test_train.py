@@ -353,10 +353,10 @@ def test_shipped_policy_is_bit_identical_to_the_pickle_loader():
     """tests/data/shipped_policy_reference.json was recorded at 86504e5 with SB3's PPO.load and the
     pickled vecnormalize.pkl: the safe loader (zip read here, vecnormalize.json) gives the same
     actions at every step of 5 dev flights, and float32 action probabilities bit-identical to SB3's
-    own PPO.load of the same zip on this machine. Against the recorded probabilities (another CPU)
-    they agree to 1e-5 relative: torch's float32 kernels differ across CPUs in the last bits (up to
-    3.8e-6 relative seen on an AVX-512 machine); where the first 40 are bit-identical to the recording,
-    every step's are (the recorded hash)."""
+    own PPO.load of the same zip on this machine, and bit-identical to one recording: the original,
+    or one of its ``cpu_variants`` (torch's float32 kernels differ in the last bits across CPUs, up
+    to 3.8e-6 relative on an AVX-512 machine; each variant was recorded with SB3's PPO.load).
+    Each recording is its first 40 steps' probabilities and the hash of every step's."""
     pytest.importorskip("stable_baselines3")
     import hashlib
 
@@ -383,9 +383,10 @@ def test_shipped_policy_is_bit_identical_to_the_pickle_loader():
                 break
         assert acts == f["actions"]
         assert np.array_equal(np.asarray(probs), np.asarray(probs_sb3))  # the same policy as SB3's loader builds
-        np.testing.assert_allclose(np.asarray(probs[:40], np.float64), f["probs_first_40"], rtol=1e-5, atol=0)
-        if np.array_equal(np.asarray(probs[:40], np.float64), f["probs_first_40"]):  # the recording CPU's numerics
-            assert hashlib.sha256(np.asarray(probs, np.float32).tobytes()).hexdigest() == f["probs_float32_sha256"]
+        seen = ([[float(x) for x in p] for p in probs[:40]],
+                hashlib.sha256(np.asarray(probs, np.float32).tobytes()).hexdigest())
+        recordings = [f, *f.get("cpu_variants", [])]
+        assert seen in [(r["probs_first_40"], r["probs_float32_sha256"]) for r in recordings]
     assert any(sum(f["actions"]) for f in ref["flights"]) and any(not sum(f["actions"]) for f in ref["flights"])
 
 

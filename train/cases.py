@@ -8,9 +8,9 @@ the time the keep flight spent its budget and whether that was before the onset 
 then catch it without an early passivation), and when the rule acted, on which lane and with how
 much of the budget used. The suite's healthy flights whose keep-flight spends its budget with no
 OMF at all (the two healthy actuators' force fight alone) are counted by family: there keeping
-both actuators spends the budget, and passivating one is still a false passivation. The replay stops the budget at the passivation, so
-budget that one actuator spends alone after a right passivation is not seen here; the benchmark
-(the env flown to its end) counts that flight as missed.
+both actuators spends the budget, and passivating one is still a false passivation. The replay
+stops the budget at the passivation, so budget that one actuator spends alone after a right
+passivation is not seen here; the benchmark (the env flown to its end) counts that flight as missed.
 """
 from __future__ import annotations
 

@@ -18,9 +18,9 @@ locks the cache file while it is written). ``--data DIR`` replaces every command
 existing cache (the flights are then loaded, not recorded: the time is then of the training alone).
 At the end ``reproduce.json`` holds each command's start, end and wall time, the total, and how far
 the rebuilt detector's weights and rule are from the card's (the same seeds, data and thread
-counts give the same updates, since the schedule's horizon is fixed before training; a member whose
-``--minutes`` held fewer than its ``--updates`` on this machine, or whose budget ended it, differs). A failed
-command stops the run (exit status 1) with the times so far written; the folders it wrote are kept.
+counts give the same updates, since the schedule's horizon is fixed before training; a member
+whose ``--minutes`` held fewer than its ``--updates`` on this machine, or whose budget ended it,
+differs). A failed command stops the run (exit status 1) with the times so far written; the folders it wrote are kept.
 An interrupt or SIGTERM stops the commands still running and writes ``reproduce.json`` with status
 ``stopped`` and their times so far.
 """
@@ -188,9 +188,10 @@ def run(detector: str, out: str, jobs: int | None = None, data: str | None = Non
     cmds = recipe(card, f"DETECTOR {detector!r}")
     cores = usable_cores()
     try:
-        threads = max(torch_threads(c) for c in cmds)
+        threads_each = [torch_threads(c) for c in cmds]
     except ValueError as exc:
         raise ValueError(f"DETECTOR {detector!r}: {exc}") from None
+    threads = max(threads_each)
     asked = jobs is not None
     if jobs is None:
         jobs = max(1, min(MAX_JOBS, cores // threads))
@@ -210,7 +211,7 @@ def run(detector: str, out: str, jobs: int | None = None, data: str | None = Non
     for j, c in enumerate(cmds):
         log(f"[{j}] {' '.join(c)}" + (f"   (after {sorted(deps[j])})" if deps[j] else ""))
     record = {"detector": os.path.abspath(detector), "name": card.get("name"), "jobs": jobs, "cores": cores,
-              "torch_threads": [torch_threads(c) for c in cmds], "data": data,
+              "torch_threads": threads_each, "data": data,
               "commands": [], "total_s": None, "status": "dry run" if dry_run else "running"}
     if dry_run:
         return record

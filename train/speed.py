@@ -2,7 +2,7 @@
 network trains on this machine, alone and side by side, measured in one run.
 
 Why. A recipe of several networks is as fast as the way its members share the cores: torch's
-threads scale poorly on this network (one 512-window update is ~1.2 GFLOP in small convolutions)
+threads scale poorly on this network (one 512-window update is ~1.1 GFLOP in small convolutions)
 and two 2-thread trainings side by side oversubscribe 2 cores. This measures, for each layout of
 ``processes x torch threads`` that fits in twice the cores, the optimiser updates per second of each
 training and of all together, as ratios to one training with all the cores' threads: the
@@ -26,11 +26,12 @@ import time
 
 from monitors.learned import CHANNEL_SETS
 
+from .reproduce import usable_cores
+
 
 def layouts(cores: int) -> list[tuple[int, int]]:
-    """(processes, torch threads per process): every layout of up to the cores' threads per process and
-    processes x threads <= 2 x cores,
-    one training first at all the cores' threads (the baseline)."""
+    """(processes, torch threads per process): every layout of up to the cores' threads per process
+    and processes x threads <= 2 x cores, one training at all the cores' threads first (the baseline)."""
     out = [(1, cores)]
     for p in range(1, 2 * cores + 1):
         for t in range(1, cores + 1):
@@ -88,7 +89,7 @@ def measure(updates: int = 150, channel_set: str = "valve_residual", cores: int 
         raise ValueError(f"--updates must be an integer in [30, 100000], got {updates!r}")
     if channel_set not in CHANNEL_SETS:
         raise ValueError(f"--channel-set must be one of {list(CHANNEL_SETS)}, got {channel_set!r}")
-    cores = cores or os.cpu_count() or 1
+    cores = cores or usable_cores()
     ctx = mp.get_context("spawn")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
