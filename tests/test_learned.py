@@ -297,7 +297,7 @@ def test_training_command_refuses_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens",
-                                  "cnn_omf_valve", "cnn_omf_six"])
+                                  "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -307,7 +307,17 @@ def test_shipped_detector_card_and_rule(name):
     m = LearnedMonitor(root)
     card = m.card
     assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
-        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six") else ["dev", "stress_dev"])
+        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad") else ["dev", "stress_dev"])
+    if name == "cnn_omf_quad":  # four networks of its own, two per channel set, trained at 1 torch thread
+        assert len(m.nets.members) == 4 and not m.nets.is_gated
+        assert [a.get("channel_set", "base") for _w, a in m.nets.members] == ["valve_residual", "base"] * 2
+        assert [c["seed"] for c in card["members"]] == [10, 10, 11, 11]
+        from train.reproduce import option, recipe, torch_threads
+        cmds = recipe(card)  # the from-scratch recipe python -m train.reproduce runs, and its measured time
+        assert len(cmds) == 5 and [torch_threads(c) for c in cmds] == [1] * 5
+        assert [option(c, "--updates") for c in cmds[:4]] == ["18000"] * 4
+        assert [option(c, "--out") for c in cmds] == [c["path"] for c in card["members"]] + ["runs/quad"]
+        assert card["reproduce"]["wall_time_s"]["total"] <= 3600
     if name == "cnn_omf_six":  # cnn_omf_valve's three networks then cnn_omf_ens's, the same weights, averaged
         assert len(m.nets.members) == 6 and not m.nets.is_gated
         assert [c["via"] for c in card["members"]] == ["cnn_omf_valve"] * 3 + ["cnn_omf_ens"] * 3
