@@ -297,7 +297,7 @@ def test_training_command_refuses_bad_input(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["cnn_omf", "cnn_omf_w125", "cnn_omf_ft", "cnn_omf_wide", "cnn_omf_ens",
-                                  "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad"])
+                                  "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad", "cnn_omf_six18k"])
 def test_shipped_detector_card_and_rule(name):
     """Each shipped detector loads without torch's help, its rule is the one its tuning table selects
     (on dev + stress_dev, and wide_dev where the card says so: never a held-out suite), and the main
@@ -307,17 +307,24 @@ def test_shipped_detector_card_and_rule(name):
     m = LearnedMonitor(root)
     card = m.card
     assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
-        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad") else ["dev", "stress_dev"])
-    if name == "cnn_omf_quad":  # four networks of its own, two per channel set, trained at 1 torch thread
-        assert len(m.nets.members) == 4 and not m.nets.is_gated
-        assert [a.get("channel_set", "base") for _w, a in m.nets.members] == ["valve_residual", "base"] * 2
-        assert [c["seed"] for c in card["members"]] == [10, 10, 11, 11]
+        "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad", "cnn_omf_six18k")
+        else ["dev", "stress_dev"])
+    if name in ("cnn_omf_quad", "cnn_omf_six18k"):  # networks of their own, a valve_residual and a base one per
+        k = 4 if name == "cnn_omf_quad" else 6    # seed, trained at 1 torch thread, the recipe timed end to end
+        assert len(m.nets.members) == k and not m.nets.is_gated
+        assert [a.get("channel_set", "base") for _w, a in m.nets.members] == ["valve_residual", "base"] * (k // 2)
+        assert [c["seed"] for c in card["members"]] == [10, 10, 11, 11, 12, 12][:k]
         from train.reproduce import option, recipe, torch_threads
         cmds = recipe(card)  # the from-scratch recipe python -m train.reproduce runs, and its measured time
-        assert len(cmds) == 5 and [torch_threads(c) for c in cmds] == [1] * 5
-        assert [option(c, "--updates") for c in cmds[:4]] == ["18000"] * 4
-        assert [option(c, "--out") for c in cmds] == [c["path"] for c in card["members"]] + ["runs/quad"]
+        assert len(cmds) == k + 1 and [torch_threads(c) for c in cmds] == [1] * (k + 1)
+        assert [option(c, "--updates") for c in cmds[:k]] == ["18000"] * k
+        assert [option(c, "--out") for c in cmds] == [c["path"] for c in card["members"]] + [
+            "runs/quad" if k == 4 else "runs/six18k"]
         assert card["reproduce"]["wall_time_s"]["total"] <= 3600
+    if name == "cnn_omf_six18k":  # its first four networks are cnn_omf_quad's (the same commands, rebuilt bit for bit)
+        quad = LearnedMonitor(os.path.join(root, "..", "cnn_omf_quad")).nets.members
+        for (w, a), (w0, a0) in zip(m.nets.members[:4], quad):
+            assert a == a0 and all(np.array_equal(w.arrays[k], v) for k, v in w0.arrays.items())
     if name == "cnn_omf_six":  # cnn_omf_valve's three networks then cnn_omf_ens's, the same weights, averaged
         assert len(m.nets.members) == 6 and not m.nets.is_gated
         assert [c["via"] for c in card["members"]] == ["cnn_omf_valve"] * 3 + ["cnn_omf_ens"] * 3
@@ -419,7 +426,7 @@ def test_training_mixtures():
     assert sc.hinge_moment.limit_inlbf == 23200.0
     assert family_generator("spring_wide").sample(0).omf.kind == "spring_rupture"
     held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev", "stress_b", "wide_b",
-                                                         "stress_c", "wide_c", "stress_d", "wide_d", "stress_e")
+                                                         "stress_c", "wide_c", "stress_d", "wide_d", "stress_e", "stress_f")
                 for s in suite_scenarios(name)}
     for f, g, n in wide:
         assert not held_out & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f

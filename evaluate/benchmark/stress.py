@@ -118,13 +118,15 @@ def family_generator(family: str, **overrides) -> ScenarioGenerator:
 # are fourth draws, added after stress_c and wide_c had been flown, before any gated hybrid flew.
 # stress_e is a fifth draw at 1.5x the size (2,550 flights, about 1,575 healthy), added after stress_d
 # had been flown: 1,056 healthy flights with none passivated bound the rate only under 0.36 %, and a
-# bound under 0.3 % needs at least 1,277 (Wilson, 95 %), so its size was set by that, before it flew
+# bound under 0.3 % needs at least 1,277 (Wilson, 95 %), so its size was set by that, before it flew.
+# stress_f is a sixth draw of the same size, added after stress_e had been flown, before the
+# six-network 18,000-update detector (policies/cnn_omf_six18k) was built or flew anything
 FAMILY_SUITES: dict[str, tuple[dict, float]] = {"stress": (STRESS_FAMILIES, 1.0), "stress_dev": (STRESS_FAMILIES, 0.5),
                                                "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25),
                                                "stress_b": (STRESS_FAMILIES, 1.0), "wide_b": (WIDE_FAMILIES, 0.5),
                                                "stress_c": (STRESS_FAMILIES, 1.0), "wide_c": (WIDE_FAMILIES, 0.5),
                                                "stress_d": (STRESS_FAMILIES, 1.0), "wide_d": (WIDE_FAMILIES, 0.5),
-                                               "stress_e": (STRESS_FAMILIES, 1.5)}
+                                               "stress_e": (STRESS_FAMILIES, 1.5), "stress_f": (STRESS_FAMILIES, 1.5)}
 
 
 def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]]:
@@ -139,7 +141,7 @@ def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]
 
 def family_scenarios(name: str, scale: float | None = None) -> list[Scenario]:
     """Every family's flights of the family suite ``name``, family after family, seeds named
-    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e 2,550, stress_dev 850, wide,
+    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e and stress_f 2,550, stress_dev 850, wide,
     wide_b, wide_c and wide_d 750, wide_dev 375."""
     out = []
     for family, n in family_counts(name, scale):
