@@ -710,7 +710,7 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     root = os.path.join(os.path.dirname(__file__), "..", "policies")
     checked = 0
     for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh"), ("cnn_omf_valve", None),
-                      ("cnn_omf_six", None), ("cnn_omf_quad", None)):
+                      ("cnn_omf_six", None), ("cnn_omf_quad", None), ("cnn_omf_six18k", None)):
         ev = json.load(open(os.path.join(root, name, "eval.json")))
         for suite, s in (ev[key] if key else ev)["suites"].items():
             sc = suite_scenarios(suite)
@@ -722,8 +722,9 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 checked += 1
     # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
     # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion; cnn_omf_quad: test,
-    # large, sweep, stress_d and wide_d with fusion, stress_e alone
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1
+    # large, sweep, stress_d and wide_d with fusion, stress_e alone; cnn_omf_six18k: stress_f with fusion,
+    # cnn_omf_six and cnn_omf_quad, test, large and sweep with fusion, wide_d and stress_d alone
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
