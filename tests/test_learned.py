@@ -309,8 +309,9 @@ def test_shipped_detector_card_and_rule(name):
     assert card["data"]["tuning_suites"] == (["dev", "stress_dev", "wide_dev"] if name in (
         "cnn_omf_wide", "cnn_omf_ens", "cnn_omf_valve", "cnn_omf_six", "cnn_omf_quad", "cnn_omf_six18k")
         else ["dev", "stress_dev"])
-    if name in ("cnn_omf_quad", "cnn_omf_six18k"):  # networks of their own, a valve_residual and a base one per
-        k = 4 if name == "cnn_omf_quad" else 6    # seed, trained at 1 torch thread, the recipe timed end to end
+    timed_recipes = {"cnn_omf_quad": (4, "runs/quad"), "cnn_omf_six18k": (6, "runs/six18k")}
+    if name in timed_recipes:  # networks of their own, a valve_residual and a base one per seed, trained at 1
+        k, ensemble_out = timed_recipes[name]  # torch thread, the recipe timed end to end
         assert len(m.nets.members) == k and not m.nets.is_gated
         assert [a.get("channel_set", "base") for _w, a in m.nets.members] == ["valve_residual", "base"] * (k // 2)
         assert [c["seed"] for c in card["members"]] == [10, 10, 11, 11, 12, 12][:k]
@@ -318,13 +319,12 @@ def test_shipped_detector_card_and_rule(name):
         cmds = recipe(card)  # the from-scratch recipe python -m train.reproduce runs, and its measured time
         assert len(cmds) == k + 1 and [torch_threads(c) for c in cmds] == [1] * (k + 1)
         assert [option(c, "--updates") for c in cmds[:k]] == ["18000"] * k
-        assert [option(c, "--out") for c in cmds] == [c["path"] for c in card["members"]] + [
-            "runs/quad" if k == 4 else "runs/six18k"]
+        assert [option(c, "--out") for c in cmds] == [c["path"] for c in card["members"]] + [ensemble_out]
         assert card["reproduce"]["wall_time_s"]["total"] <= 3600
     if name == "cnn_omf_six18k":  # its first four networks are cnn_omf_quad's (the same commands, rebuilt bit for bit)
         quad = LearnedMonitor(os.path.join(root, "..", "cnn_omf_quad")).nets.members
         for (w, a), (w0, a0) in zip(m.nets.members[:4], quad):
-            assert a == a0 and all(np.array_equal(w.arrays[k], v) for k, v in w0.arrays.items())
+            assert a == a0 and all(np.array_equal(w.arrays[key], v) for key, v in w0.arrays.items())
     if name == "cnn_omf_six":  # cnn_omf_valve's three networks then cnn_omf_ens's, the same weights, averaged
         assert len(m.nets.members) == 6 and not m.nets.is_gated
         assert [c["via"] for c in card["members"]] == ["cnn_omf_valve"] * 3 + ["cnn_omf_ens"] * 3
@@ -415,7 +415,7 @@ def test_checkpoint_selection_prefers_clean_then_catches():
 def test_training_mixtures():
     """The wide mixture is the standard one plus the wide families (each drawing valid scenarios with
     seeds of its own); an unknown mixture is refused, naming the option and the allowed ones."""
-    from evaluate.benchmark.stress import STRESS_FAMILIES, WIDE_FAMILIES, family_generator
+    from evaluate.benchmark.stress import FAMILY_SUITES, STRESS_FAMILIES, WIDE_FAMILIES, family_generator
     std = D.training_mixture(1.0)
     wide = D.training_mixture(1.0, "wide")
     assert [m[0] for m in wide[:len(std)]] == [m[0] for m in std]
@@ -425,11 +425,9 @@ def test_training_mixtures():
     sc = family_generator("high_load_wide").sample(3)
     assert sc.hinge_moment.limit_inlbf == 23200.0
     assert family_generator("spring_wide").sample(0).omf.kind == "spring_rupture"
-    held_out = {s.fingerprint() for name in ("wide", "stress", "stress_dev", "stress_b", "wide_b",
-                                                         "stress_c", "wide_c", "stress_d", "wide_d", "stress_e", "stress_f")
-                for s in suite_scenarios(name)}
+    family_draws = {s.fingerprint() for name in FAMILY_SUITES for s in suite_scenarios(name)}  # tuning and held out
     for f, g, n in wide:
-        assert not held_out & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f
+        assert not family_draws & {s.fingerprint() for s in g.suite(f"train/{f}", n)}, f
     with pytest.raises(ValueError, match="--mixture.*allowed.*standard.*wide"):
         D.training_mixture(1.0, "huge")
     with pytest.raises(ValueError, match="unknown stress family 'nope'.*rate_limit_wide"):
