@@ -120,13 +120,16 @@ def family_generator(family: str, **overrides) -> ScenarioGenerator:
 # had been flown: 1,056 healthy flights with none passivated bound the rate only under 0.36 %, and a
 # bound under 0.3 % needs at least 1,277 (Wilson, 95 %), so its size was set by that, before it flew.
 # stress_f is a sixth draw of the same size, added after stress_e had been flown, before the
-# six-network 18,000-update detector (policies/cnn_omf_six18k) was built or flew anything
+# six-network 18,000-update detector (policies/cnn_omf_six18k) was built or flew anything. stress_g is a
+# seventh draw of the same size, added after stress_f had been flown, before anything flew it: a second
+# fresh sample for the zero counts that stress_f alone bounds
 FAMILY_SUITES: dict[str, tuple[dict, float]] = {"stress": (STRESS_FAMILIES, 1.0), "stress_dev": (STRESS_FAMILIES, 0.5),
                                                "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25),
                                                "stress_b": (STRESS_FAMILIES, 1.0), "wide_b": (WIDE_FAMILIES, 0.5),
                                                "stress_c": (STRESS_FAMILIES, 1.0), "wide_c": (WIDE_FAMILIES, 0.5),
                                                "stress_d": (STRESS_FAMILIES, 1.0), "wide_d": (WIDE_FAMILIES, 0.5),
-                                               "stress_e": (STRESS_FAMILIES, 1.5), "stress_f": (STRESS_FAMILIES, 1.5)}
+                                               "stress_e": (STRESS_FAMILIES, 1.5), "stress_f": (STRESS_FAMILIES, 1.5),
+                                               "stress_g": (STRESS_FAMILIES, 1.5)}
 
 
 def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]]:
@@ -141,7 +144,7 @@ def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]
 
 def family_scenarios(name: str, scale: float | None = None) -> list[Scenario]:
     """Every family's flights of the family suite ``name``, family after family, seeds named
-    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e and stress_f 2,550, stress_dev 850, wide,
+    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e, stress_f and stress_g 2,550, stress_dev 850, wide,
     wide_b, wide_c and wide_d 750, wide_dev 375."""
     out = []
     for family, n in family_counts(name, scale):
