@@ -1,5 +1,5 @@
 """Command line: ``python -m evaluate COMMAND ...`` (validate, benchmark, campaign, tune, bench, dataset,
-calibrate, convergence, damage-map).
+calibrate, convergence, damage-map, observability).
 
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
@@ -111,6 +111,15 @@ def build_parser():
     ds.add_argument("--force", action="store_true", help="replace an existing dataset of the same id")
     ds.add_argument("--measure", action="store_true",
                     help="measure the recording overhead over the plain env and the size per flight instead")
+    la = sub.add_parser("observability", help="how well an observer that knows the rig could detect an OMF "
+                        "and tell a liquid one's lane (d' against the healthy twin and the mirror, evaluate/model/omf_observability.py)")
+    la.add_argument("--suite", required=True, help="the suite the flights are in (evaluate.benchmark.suites.SUITES)")
+    la.add_argument("--seeds", required=True, help="comma-separated seeds of the suite's OMF flights")
+    la.add_argument("--frequencies", default=None, help="comma-separated OMF frequencies, Hz, to fly each flight at too")
+    la.add_argument("--window-s", type=float, default=None, help="at most this long after the onset (default: to "
+                    "the time the budget is spent, else the flight's end)")
+    la.add_argument("--json", metavar="FILE")
+    la.add_argument("--force", action="store_true", help=FORCE_HELP)
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -191,6 +200,16 @@ def _check_outputs(args) -> None:
             check_output_path(getattr(args, opt), getattr(args, "force", False), f"--{opt}")
 
 
+def _numbers(option: str, text, kind) -> list:
+    """A comma-separated list of numbers (``kind``), or ValueError naming ``option``."""
+    if text is None:
+        return []
+    try:
+        return [kind(x) for x in str(text).split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{option}: comma-separated {kind.__name__} values, got {text!r}") from None
+
+
 def _run(args):
     _check_outputs(args)
     if args.command == "validate":
@@ -229,6 +248,10 @@ def _run(args):
         from .benchmark.datasets import main as dsmain
         return dsmain(args.monitor, args.suite, args.n, args.out, args.format, args.id, args.seed,
                       not args.no_reference, args.force, args.measure)
+    if args.command == "observability":
+        from .model.omf_observability import main as lamain
+        return lamain(args.suite, _numbers("--seeds", args.seeds, int), _numbers("--frequencies", args.frequencies, float),
+                      args.window_s, args.json, args.force)
     if args.command == "bench":
         from .speed import main as bmain
         return bmain(args.json, args.seconds, args.force)

@@ -486,6 +486,33 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     healthy_fp = [c for c in acted if c["false_passivation"]]
     i = [int(np.flatnonzero(fl.seeds == c["seed"])[0]) for c in healthy_fp]
     assert all(c["budget_used_at_action"] <= fl.budget[j].max() + 1e-9 for c, j in zip(healthy_fp, i))
+    # what the mean said: a rule at 0.01 passivated these healthy flights, so a lane reached 0.01 there
+    assert healthy_fp and all(0.01 <= c["max_p_either_lane"] <= 1.0 for c in healthy_fp)
+    for c in loose["cases"] + out["cases"]:
+        assert "max_p_either_lane" in c if c["false_passivation"] else True
+        if "max_p_failed_lane" in c:
+            assert 0.0 <= c["max_p_failed_lane"] <= 1.0 and 0.0 <= c["max_p_other_lane"] <= 1.0
+            n = c["steps_onset_to_spent"]
+            assert (n is None) == (c["keep_spent_at_s"] is None) and (n is None or n >= 0)
+            assert n != 0 or c["spent_before_onset"] or c["keep_spent_at_s"] - c["onset_s"] < 0.02 + 1e-9
+    # every damaging OMF flight's healthy twin flown: the counts agree with the replay row, and the
+    # twin's spending time with the one evaluate.model.omf_observability finds on its own flights
+    dmg = out["damaging_omf_flights"]
+    assert dmg["flights"] == r["damaging_total"] and dmg["caught"] == r["damaging_detected"]
+    assert 0 <= dmg["healthy_twin_spends_budget"]["caught"] <= dmg["healthy_twin_spends_budget"]["flights"] <= dmg["flights"]
+    assert os.path.exists(tmp_path / "cases_smoke_twins.npz")
+    assert all("healthy_twin_spent_at_s" in c for c in out["cases"] + loose["cases"] if c["damaging"])
+    from train.cases import healthy_twins_spent_at
+    from evaluate.model.omf_observability import observability
+    twins = healthy_twins_spent_at("smoke", fl, str(tmp_path))
+    assert set(twins) == {int(s) for s in fl.seeds[fl.damaging]} and twins
+    by_seed = {sc.seed: sc for sc in suite_scenarios("smoke")}
+    for seed in list(twins)[:3]:
+        ob = observability(by_seed[seed])
+        if twins[seed] is None:
+            assert ob["healthy_twin_budget_used"] < 1.0 and ob["healthy_twin_budget_spent_at_s"] is None
+        else:  # the same time, to a decision step (20 ms): the budget is counted per step there, per 5 frames here
+            assert abs(ob["healthy_twin_budget_spent_at_s"] - twins[seed]) <= 0.02 + 1e-9
     fam = suite_families("stress", suite_scenarios("stress"))
     assert fam[0] == "rate_limit" and fam[-1] == "spring_manoeuvre" and fam.count("hf_solid") == 100
     assert suite_families("wide_dev", suite_scenarios("wide_dev"))[-1] == "spring_wide"

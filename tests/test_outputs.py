@@ -51,6 +51,7 @@ def test_strict_json_and_atomic_write(tmp_path):
     ["bench", "--json", "/nonexistent/b.json"],
     ["damage-map", "--json", "/nonexistent/d.json"],
     ["calibrate", "--json", "/nonexistent/c.json"],
+    ["observability", "--suite", "smoke", "--seeds", "1", "--json", "/nonexistent/o.json"],
 ])
 def test_bad_output_path_fails_before_computing(argv):
     """Checked before the command's modules are imported: ~0.1 CPU-s (a benchmark takes minutes,

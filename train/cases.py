@@ -6,7 +6,12 @@ replayed with the detector's own rule (``train.detector.replay_outcomes``), and 
 not caught, every wrong-lane, early and false passivation is listed with its family, OMF, onset,
 the time the keep flight spent its budget and whether that was before the onset (no monitor can
 then catch it without an early passivation), and when the rule acted, on which lane and with how
-much of the budget used. The suite's healthy flights whose keep-flight spends its budget with no
+much of the budget used, and what the detector's mean said: the largest probability of the failed
+lane and of the other lane between the onset and the spending of the budget, and the decision steps
+between the two (a flight with one or two has no room for a persistence rule). Each damaging OMF
+flight's healthy twin (the same scenario without the OMF) is flown too: the cases say when it spends
+the budget, and the damaging flights are counted, caught and in all, with those whose twin spends
+it too (damaging without their OMF) apart. The suite's healthy flights whose keep-flight spends its budget with no
 OMF at all (the two healthy actuators' force fight alone) are counted by family: there keeping
 both actuators spends the budget, and passivating one is still a false passivation. The replay
 stops the budget at the passivation, so budget that one actuator spends alone after a right
@@ -14,7 +19,9 @@ passivation is not seen here; the benchmark (the env flown to its end) counts th
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import sys
 
 import numpy as np
@@ -47,6 +54,40 @@ def suite_keep_flights(suite: str, data: str | None = None) -> tuple[D.Flights, 
     return fl, suite_families(suite, scenarios)
 
 
+def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -> dict[int, float | None]:
+    """seed -> when the healthy twin of each damaging OMF flight of ``suite`` (the same scenario
+    without its OMF, flown with both actuators kept; cached in ``data`` as ``cases_<suite>_twins.npz``)
+    spends its budget, in s (None: it never does). A twin that spends it marks a flight that is
+    damaging without its OMF: the force fight of the manoeuvre and the rig alone."""
+    by_seed = {s.seed: s for s in suite_scenarios(check_suite(suite))}
+    twins = [dataclasses.replace(by_seed[int(s)], omf=None) for s in fl.seeds[fl.damaging]]
+    tw = cached_flights(data, f"cases_{suite}_twins", lambda: D.fly_keep(twins, family=suite))
+    dt = D.DECISION_FRAMES * D.FRAME_S
+    out = {}
+    for j, seed in enumerate(tw.seeds):
+        spent = np.flatnonzero(tw.budget[j] >= 1.0)
+        out[int(seed)] = None if spent.size == 0 else round(float(spent[0] * dt), 3)
+    return out
+
+
+def peak_probabilities(trace: np.ndarray, fl: D.Flights, i: int, spent_step: int | None) -> dict:
+    """What the detector's mean said on flight ``i`` (``trace``: its (steps, 3) probabilities): the
+    largest probability of the failed lane and of the other lane from the onset's decision step to the
+    step the keep flight spends its budget (else the last flown), and the decision steps between the
+    onset and that spending; for a healthy flight, the largest probability of either lane over it."""
+    dt = D.DECISION_FRAMES * D.FRAME_S
+    stop = min(trace.shape[0], int(D.flown_steps(fl, trace.shape[0])[i]))
+    if fl.lane[i] == 0:
+        return {"max_p_either_lane": round(float(trace[:stop, 1:].max(initial=0.0)), 4)}
+    first = int(math.ceil(float(fl.onset_s[i]) / dt - 1e-9))  # trace step k: the window ending at step k + 1
+    last = stop if spent_step is None else min(stop, spent_step)
+    seg = trace[max(first - 1, 0):last]
+    lane = int(fl.lane[i])
+    return {"max_p_failed_lane": round(float(seg[:, lane].max(initial=0.0)), 4),
+            "max_p_other_lane": round(float(seg[:, 3 - lane].max(initial=0.0)), 4),
+            "steps_onset_to_spent": None if spent_step is None else max(spent_step - first, 0)}
+
+
 def cases(detector: str, suite: str, data: str | None = None) -> dict:
     """The replay row and the wrong cases of ``detector`` on ``suite``."""
     nets, card = load_nets(detector, "DETECTOR")
@@ -55,8 +96,10 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
     fl, family = suite_keep_flights(suite, data)
     traces = D.probability_traces(nets, None, fl)
     dt = D.DECISION_FRAMES * D.FRAME_S
+    twin_spent = healthy_twins_spent_at(suite, fl, data)
     rows = []
-    for i, o in enumerate(D.replay_outcomes(traces, fl, rule)):
+    outcomes = D.replay_outcomes(traces, fl, rule)
+    for i, o in enumerate(outcomes):
         if (o["damaging"] and not caught(o)) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
             spent = np.flatnonzero(fl.budget[i] >= 1.0)
             t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
@@ -69,13 +112,20 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
                          "detection_time_s": o["detection_time_s"], "wrong_lane": o["wrong_lane"],
                          "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"],
                          "action_s": None if k < 0 else round(float(k * dt), 3), "action_lane": int(lane),
-                         "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, min(k, fl.budget.shape[1] - 1)]), 4)})
+                         "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, min(k, fl.budget.shape[1] - 1)]), 4),
+                         **peak_probabilities(traces[i], fl, i, None if spent.size == 0 else int(spent[0])),
+                         **({"healthy_twin_spent_at_s": twin_spent.get(int(o["seed"]))} if o["damaging"] else {})})
     row = D.replay(traces, fl, rule)
     spent_healthy = (fl.lane == 0) & (fl.budget.max(axis=1) >= 1.0)
     keys = ("damaging_detected", "damaging_total", "omf_detected", "omf_total", "false_passivations",
             "healthy_flights", "wrong_lane", "early_passivations")
+    damaging = [o for o in outcomes if o["damaging"]]
+    twin_spends = [o for o in damaging if twin_spent.get(int(o["seed"])) is not None]
     return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
             "replay_row": {k: row[k] for k in keys},
+            "damaging_omf_flights": {"flights": len(damaging), "caught": sum(caught(o) for o in damaging),
+                                     "healthy_twin_spends_budget": {"flights": len(twin_spends),
+                                                                    "caught": sum(caught(o) for o in twin_spends)}},
             "healthy_flights_spent_kept": {"flights": int(spent_healthy.sum()), "by_family": {
                 f: int(np.sum(spent_healthy & (np.asarray(family) == f))) for f in sorted(set(family))}},
             "cases": rows}
@@ -111,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     return suite_analysis_main(argv, "python -m train.cases", __doc__,
                                lambda ap: ap.add_argument("detector", metavar="DETECTOR"),
                                lambda a: cases(a.detector, a.suite, a.data),
-                               lambda out: [out["replay_row"], out["healthy_flights_spent_kept"], *out["cases"]])
+                               lambda out: [out["replay_row"], out["damaging_omf_flights"],
+                                            out["healthy_flights_spent_kept"], *out["cases"]])
 
 
 if __name__ == "__main__":
