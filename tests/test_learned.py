@@ -491,7 +491,10 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     for c in loose["cases"] + out["cases"]:
         assert "max_p_either_lane" in c if c["false_passivation"] else True
         if "max_p_failed_lane" in c:
-            assert 0.0 <= c["max_p_failed_lane"] <= 1.0 and 0.0 <= c["max_p_other_lane"] <= 1.0
+            if c["spent_before_onset"]:
+                assert c["max_p_failed_lane"] is None and c["max_p_other_lane"] is None
+            else:
+                assert 0.0 <= c["max_p_failed_lane"] <= 1.0 and 0.0 <= c["max_p_other_lane"] <= 1.0
             n = c["steps_onset_to_spent"]
             assert (n is None) == (c["keep_spent_at_s"] is None) and (n is None or n >= 0)
             assert n != 0 or c["spent_before_onset"] or c["keep_spent_at_s"] - c["onset_s"] < 0.02 + 1e-9
@@ -500,6 +503,7 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     dmg = out["damaging_omf_flights"]
     assert dmg["flights"] == r["damaging_total"] and dmg["caught"] == r["damaging_detected"]
     assert 0 <= dmg["healthy_twin_spends_budget"]["caught"] <= dmg["healthy_twin_spends_budget"]["flights"] <= dmg["flights"]
+    assert dmg["healthy_twin_not_flown"] == 0
     assert os.path.exists(tmp_path / "cases_smoke_twins.npz")
     assert all("healthy_twin_spent_at_s" in c for c in out["cases"] + loose["cases"] if c["damaging"])
     from train.cases import healthy_twins_spent_at
@@ -748,8 +752,9 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
     # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion; cnn_omf_quad: test,
     # large, sweep, stress_d and wide_d with fusion, stress_e alone; cnn_omf_six18k: stress_f with fusion,
-    # cnn_omf_six and cnn_omf_quad, test, large and sweep with fusion, wide_d and stress_d alone
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2
+    # cnn_omf_six and cnn_omf_quad, test, large and sweep with fusion, wide_d and stress_d alone; stress_g:
+    # fusion, cnn_omf_quad and cnn_omf_six18k in one run, in both detectors' eval.json
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2 + 2 * 3
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():

@@ -46,8 +46,8 @@ def test_a_zero_omf_is_invisible_and_d_prime_scales_with_the_noise():
     assert a["frames"] == b["frames"] > 0 and a["deadline_s"] == pytest.approx(2.5, abs=0.01)
     smaller = observability(_flight(amplitude=0.3, noise=quiet))
     assert 0 < smaller["d_prime_detect"] < a["d_prime_detect"]
-    # on a still flight with the spool centred, 0.1 mA does not take it out of its overlap (ehsv.py):
-    # no flow, no pressure, nothing any sensor sees, d' exactly 0
+    # 0.1 mA changes nothing any sensor sees in these 2.5 s of a still flight (the spool's overlap,
+    # ehsv.py): the features are equal bit for bit and d' is exactly 0
     assert observability(_flight(amplitude=0.1, noise=quiet))["d_prime_detect"] == 0.0
     short = observability(_flight(noise=quiet), window_s=0.5)
     assert short["deadline_s"] == pytest.approx(1.0) and short["frames"] < a["frames"]

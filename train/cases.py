@@ -57,7 +57,8 @@ def suite_keep_flights(suite: str, data: str | None = None) -> tuple[D.Flights, 
 def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -> dict[int, float | None]:
     """seed -> when the healthy twin of each damaging OMF flight of ``suite`` (the same scenario
     without its OMF, flown with both actuators kept; cached in ``data`` as ``cases_<suite>_twins.npz``)
-    spends its budget, in s (None: it never does). A twin that spends it marks a flight that is
+    spends its budget, in s (None: it never does; a twin that diverged is left out, as ``fly_keep``
+    says). A twin that spends it marks a flight that is
     damaging without its OMF: the force fight of the manoeuvre and the rig alone."""
     by_seed = {s.seed: s for s in suite_scenarios(check_suite(suite))}
     twins = [dataclasses.replace(by_seed[int(s)], omf=None) for s in fl.seeds[fl.damaging]]
@@ -73,8 +74,9 @@ def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -
 def peak_probabilities(trace: np.ndarray, fl: D.Flights, i: int, spent_step: int | None) -> dict:
     """What the detector's mean said on flight ``i`` (``trace``: its (steps, 3) probabilities): the
     largest probability of the failed lane and of the other lane from the onset's decision step to the
-    step the keep flight spends its budget (else the last flown), and the decision steps between the
-    onset and that spending; for a healthy flight, the largest probability of either lane over it."""
+    step the keep flight spends its budget (else the last flown; None when that was before the onset),
+    and the decision steps between the onset and that spending; for a healthy flight, the largest
+    probability of either lane over it."""
     dt = D.DECISION_FRAMES * D.FRAME_S
     stop = min(trace.shape[0], int(D.flown_steps(fl, trace.shape[0])[i]))
     if fl.lane[i] == 0:
@@ -83,8 +85,11 @@ def peak_probabilities(trace: np.ndarray, fl: D.Flights, i: int, spent_step: int
     last = stop if spent_step is None else min(stop, spent_step)
     seg = trace[max(first - 1, 0):last]
     lane = int(fl.lane[i])
-    return {"max_p_failed_lane": round(float(seg[:, lane].max(initial=0.0)), 4),
-            "max_p_other_lane": round(float(seg[:, 3 - lane].max(initial=0.0)), 4),
+    if len(seg) == 0 or (spent_step is not None and spent_step * dt <= float(fl.onset_s[i])):
+        # the budget was spent before the onset (the cases' spent_before_onset): nothing to say
+        return {"max_p_failed_lane": None, "max_p_other_lane": None, "steps_onset_to_spent": 0}
+    return {"max_p_failed_lane": round(float(seg[:, lane].max()), 4),
+            "max_p_other_lane": round(float(seg[:, 3 - lane].max()), 4),
             "steps_onset_to_spent": None if spent_step is None else max(spent_step - first, 0)}
 
 
@@ -121,11 +126,13 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
             "healthy_flights", "wrong_lane", "early_passivations")
     damaging = [o for o in outcomes if o["damaging"]]
     twin_spends = [o for o in damaging if twin_spent.get(int(o["seed"])) is not None]
+    not_flown = sum(int(o["seed"]) not in twin_spent for o in damaging)  # a twin that diverged (fly_keep drops it)
     return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
             "replay_row": {k: row[k] for k in keys},
             "damaging_omf_flights": {"flights": len(damaging), "caught": sum(caught(o) for o in damaging),
                                      "healthy_twin_spends_budget": {"flights": len(twin_spends),
-                                                                    "caught": sum(caught(o) for o in twin_spends)}},
+                                                                    "caught": sum(caught(o) for o in twin_spends)},
+                                     "healthy_twin_not_flown": not_flown},
             "healthy_flights_spent_kept": {"flights": int(spent_healthy.sum()), "by_family": {
                 f: int(np.sum(spent_healthy & (np.asarray(family) == f))) for f in sorted(set(family))}},
             "cases": rows}
