@@ -513,16 +513,55 @@ def test_cases_lists_every_flight_the_detector_gets_wrong(tmp_path):
     by_seed = {sc.seed: sc for sc in suite_scenarios("smoke")}
     for seed in list(twins)[:3]:
         ob = observability(by_seed[seed])
-        if twins[seed] is None:
-            assert ob["healthy_twin_budget_used"] < 1.0 and ob["healthy_twin_budget_spent_at_s"] is None
-        else:  # the same time, to a decision step (20 ms): the budget is counted per step there, per 5 frames here
-            assert abs(ob["healthy_twin_budget_spent_at_s"] - twins[seed]) <= 0.02 + 1e-9
+        assert twins[seed] is None  # smoke's damaging flights are damaging by their OMF
+        assert ob["healthy_twin_budget_used"] < 1.0 and ob["healthy_twin_budget_spent_at_s"] is None
+    # a twin that spends the budget: stress_f's 0.0023 in LVDT OMF (docs/learned_monitors.md, "What the
+    # misses are made of"), its twin flown here and by the observability module, the same time to a
+    # decision step (the budget counted per 20 ms step there, per 10 ms here)
+    sc = next(x for x in suite_scenarios("stress_f") if x.seed == 105941868)
+    one = D.fly_keep([sc], family="stress_f")
+    assert bool(one.damaging[0])
+    spent = healthy_twins_spent_at("stress_f", one, str(tmp_path / "f"))
+    ob = observability(sc)
+    assert spent[sc.seed] is not None and ob["healthy_twin_budget_spent_at_s"] is not None
+    assert abs(ob["healthy_twin_budget_spent_at_s"] - spent[sc.seed]) <= 0.02 + 1e-9
+    stale = tmp_path / "stale"
+    stale.mkdir()
+    os.replace(tmp_path / "f" / "cases_stress_f_twins.npz", stale / "cases_smoke_twins.npz")
+    with pytest.raises(ValueError, match="holds twins of flights that are not"):  # a stale cache is refused
+        healthy_twins_spent_at("smoke", fl, str(stale))
+    with pytest.raises(ValueError, match="are not flights of 'smoke'"):
+        healthy_twins_spent_at("smoke", one, str(stale))
     fam = suite_families("stress", suite_scenarios("stress"))
     assert fam[0] == "rate_limit" and fam[-1] == "spring_manoeuvre" and fam.count("hf_solid") == 100
     assert suite_families("wide_dev", suite_scenarios("wide_dev"))[-1] == "spring_wide"
     with pytest.raises(ValueError, match="--suite: unknown suite 'nope'"):
         cases(det, "nope")
     assert main([det, "--suite", "nope"]) == 2
+
+
+def test_peak_probabilities_look_at_the_steps_that_can_still_keep_the_budget():
+    """train.cases.peak_probabilities: trace step k (the window ending at budget step k + 1) counts when
+    an action there keeps the budget, from the onset's window to the step before the budget is spent."""
+    from train.cases import peak_probabilities
+    dt = D.DECISION_FRAMES * D.FRAME_S
+    steps, first, spent = 40, 10, 20  # onset inside budget step 10, budget spent at step 20
+    budget = np.zeros((2, steps + 1))
+    budget[0, spent:] = 1.5
+    fl = D.Flights(np.zeros((2, 1 + steps * D.DECISION_FRAMES, 9), np.float32),
+                   np.full(2, 1 + steps * D.DECISION_FRAMES), np.array([1, 0]), np.array([1, 0]),
+                   np.array([(first - 0.5) * dt, np.inf]), np.ones(2), np.ones(2), budget,
+                   np.array([True, False]), np.array([1, 2]), np.array(["x", "x"]))
+    trace = np.zeros((steps, 3), np.float32)
+    for k, p in ((first - 2, 0.9), (first - 1, 0.3), (spent - 2, 0.4), (spent - 1, 0.95), (spent, 0.99)):
+        trace[k, 1] = p  # before the onset, its first window, the last that keeps the budget, after
+    trace[spent - 2, 2] = 0.2
+    out = peak_probabilities(trace, fl, 0, spent)
+    assert out == {"max_p_failed_lane": 0.4, "max_p_other_lane": 0.2, "steps_onset_to_spent": spent - first}
+    trace[first - 1, 1] = 0.6
+    assert peak_probabilities(trace, fl, 0, spent)["max_p_failed_lane"] == 0.6
+    assert peak_probabilities(trace, fl, 0, first)["max_p_failed_lane"] is None  # spent at the onset's step
+    assert peak_probabilities(trace, fl, 1, None) == {"max_p_either_lane": pytest.approx(0.99, abs=1e-4)}
 
 
 def test_near_misses_count_what_the_rule_does_not_see():

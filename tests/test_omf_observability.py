@@ -54,10 +54,29 @@ def test_a_zero_omf_is_invisible_and_d_prime_scales_with_the_noise():
     assert short["d_prime_detect"] < a["d_prime_detect"]
 
 
-def test_every_kind_is_detected_against_its_twin_and_only_liquid_ones_mirrored():
+def test_a_solid_omf_is_detected_against_its_twin_not_mirrored_and_the_deadline_is_its_spent_budget():
     solid = observability(_flight("electrical_solid", 20.0))
     assert solid["d_prime_lane"] is None and solid["wrong_lane_rate_ideal"] is None and solid["d_prime_detect"] > 0
-    assert 0.0 <= solid["healthy_twin_budget_used_at_deadline"] <= solid["healthy_twin_budget_used"]
+    assert solid["budget_spent_at_s"] is not None and solid["deadline_s"] == solid["budget_spent_at_s"]
+    assert solid["budget_used_at_deadline"] >= 1.0 > solid["healthy_twin_budget_used_at_deadline"]
+    frame_s = 0.002
+    assert solid["frames"] == pytest.approx((solid["deadline_s"] - 0.5) / frame_s, abs=1.0)
+
+
+def test_the_mirror_is_the_opposite_signal_and_a_symmetric_rig_sees_it_alike():
+    from hydro_env.plant.failures import WAVEFORMS, wave
+    for name, code in WAVEFORMS.items():
+        for phase in (-6.0, -1.0, 0.0, 0.3, 2.5, 6.2):
+            o = OMF("lvdt_liquid", 1, 0.5, 2.0, 0.01, name, phase)
+            m = mirror_omf(o)
+            for t in (0.51, 0.6, 0.77, 1.3):
+                assert wave(t, 0.5, 2.0, m.phase_rad, code) == pytest.approx(-wave(t, 0.5, 2.0, phase, code), abs=1e-9)
+    # no tolerances, no load: the two lanes are alike, so lane 1 +s and its mirror lane 2 -s are equally
+    # far from each other whichever is the flight
+    sc = _flight("lvdt_liquid", 0.01, noise=SensorNoise(1e-4, 0.0, 1.5, 0.0, 5e-3))
+    mir = dataclasses.replace(sc, omf=mirror_omf(sc.omf))
+    a, b = observability(sc), observability(mir)
+    assert a["d_prime_lane"] > 1 and b["d_prime_lane"] == pytest.approx(a["d_prime_lane"], rel=1e-6)
 
 
 def test_bad_input_is_refused_by_name(tmp_path):
@@ -89,4 +108,5 @@ def test_the_command_writes_its_rows(tmp_path):
     rows = json.loads(out.read_text())["rows"]
     assert [r["as_flown"] for r in rows] == [True, False] and rows[1]["frequency_hz"] == pytest.approx(sc.omf.frequency_hz * 2)
     assert all(r["deadline_s"] <= r["onset_s"] + 1.0 + 1e-9 for r in rows)
-    assert dataclasses.replace(sc).omf == sc.omf  # nothing changed in the suite's scenario
+    again = next(s for s in suite_scenarios("smoke") if s.seed == sc.seed)
+    assert again.to_dict() == sc.to_dict()  # the suite's scenario is as it was

@@ -6,7 +6,8 @@ replayed with the detector's own rule (``train.detector.replay_outcomes``), and 
 not caught, every wrong-lane, early and false passivation is listed with its family, OMF, onset,
 the time the keep flight spent its budget and whether that was before the onset (no monitor can
 then catch it without an early passivation), and when the rule acted, on which lane and with how
-much of the budget used, and what the detector's mean said: the largest probability of the failed
+much of the budget used (the time the passivation is latched, as the replay's detection time), and
+what the detector's mean said: the largest probability of the failed
 lane and of the other lane between the onset and the spending of the budget, and the decision steps
 between the two (a flight with one or two has no room for a persistence rule). Each damaging OMF
 flight's healthy twin (the same scenario without the OMF) is flown too: the cases say when it spends
@@ -61,8 +62,15 @@ def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -
     says). A twin that spends it marks a flight that is
     damaging without its OMF: the force fight of the manoeuvre and the rig alone."""
     by_seed = {s.seed: s for s in suite_scenarios(check_suite(suite))}
+    foreign = [int(s) for s in fl.seeds[fl.damaging] if int(s) not in by_seed]
+    if foreign:
+        raise ValueError(f"healthy_twins_spent_at: flights {foreign[:3]} are not flights of {suite!r}")
     twins = [dataclasses.replace(by_seed[int(s)], omf=None) for s in fl.seeds[fl.damaging]]
     tw = cached_flights(data, f"cases_{suite}_twins", lambda: D.fly_keep(twins, family=suite))
+    extra = set(int(x) for x in tw.seeds) - set(int(x) for x in fl.seeds[fl.damaging])
+    if extra:
+        raise ValueError(f"--data: {data}/cases_{suite}_twins.npz holds twins of flights that are not "
+                         f"this suite's damaging ones (seeds {sorted(extra)[:3]}); remove it to fly them again")
     dt = D.DECISION_FRAMES * D.FRAME_S
     out = {}
     for j, seed in enumerate(tw.seeds):
@@ -73,24 +81,25 @@ def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -
 
 def peak_probabilities(trace: np.ndarray, fl: D.Flights, i: int, spent_step: int | None) -> dict:
     """What the detector's mean said on flight ``i`` (``trace``: its (steps, 3) probabilities): the
-    largest probability of the failed lane and of the other lane from the onset's decision step to the
-    step the keep flight spends its budget (else the last flown; None when that was before the onset),
-    and the decision steps between the onset and that spending; for a healthy flight, the largest
-    probability of either lane over it."""
+    largest probability of the failed lane and of the other lane over the decision steps at which an
+    action after the onset would still keep the budget (to the last flown when it is never spent;
+    None when there is no such step), and the number of those steps (None for a budget never spent);
+    for a healthy flight, the largest probability of either lane over it."""
     dt = D.DECISION_FRAMES * D.FRAME_S
     stop = min(trace.shape[0], int(D.flown_steps(fl, trace.shape[0])[i]))
     if fl.lane[i] == 0:
         return {"max_p_either_lane": round(float(trace[:stop, 1:].max(initial=0.0)), 4)}
-    first = int(math.ceil(float(fl.onset_s[i]) / dt - 1e-9))  # trace step k: the window ending at step k + 1
-    last = stop if spent_step is None else min(stop, spent_step)
-    seg = trace[max(first - 1, 0):last]
+    # trace step k: the window ending at budget step k + 1, acted on there; an action at step k still
+    # keeps the budget when budget[k + 1] < 1, i.e. k <= spent_step - 2
+    first = int(math.ceil(float(fl.onset_s[i]) / dt - 1e-9))  # the first budget step at or after the onset
+    last = stop if spent_step is None else min(stop, spent_step - 1)
+    seg = trace[max(first - 1, 0):max(last, 0)]
+    steps = None if spent_step is None else max(spent_step - first, 0)
+    if len(seg) == 0:  # no step between the onset and the spent budget (or the flight's end)
+        return {"max_p_failed_lane": None, "max_p_other_lane": None, "steps_onset_to_spent": steps}
     lane = int(fl.lane[i])
-    if len(seg) == 0 or (spent_step is not None and spent_step * dt <= float(fl.onset_s[i])):
-        # the budget was spent before the onset (the cases' spent_before_onset): nothing to say
-        return {"max_p_failed_lane": None, "max_p_other_lane": None, "steps_onset_to_spent": 0}
     return {"max_p_failed_lane": round(float(seg[:, lane].max()), 4),
-            "max_p_other_lane": round(float(seg[:, 3 - lane].max()), 4),
-            "steps_onset_to_spent": None if spent_step is None else max(spent_step - first, 0)}
+            "max_p_other_lane": round(float(seg[:, 3 - lane].max()), 4), "steps_onset_to_spent": steps}
 
 
 def cases(detector: str, suite: str, data: str | None = None) -> dict:
@@ -104,11 +113,12 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
     twin_spent = healthy_twins_spent_at(suite, fl, data)
     rows = []
     outcomes = D.replay_outcomes(traces, fl, rule)
+    stops = D.flown_steps(fl, traces.shape[1])
     for i, o in enumerate(outcomes):
         if (o["damaging"] and not caught(o)) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
             spent = np.flatnonzero(fl.budget[i] >= 1.0)
             t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
-            k, lane = D.first_action(traces[i], rule)
+            k, lane = D.first_action(traces[i, :int(stops[i])], rule)  # as the replay: acted on at budget step k + 1
             rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": o["damaging"],
                          "onset_s": o["onset_s"], "frequency_hz": o["frequency_hz"], "amplitude": o["amplitude"],
                          "keep_spent_at_s": t_spent,
@@ -116,22 +126,27 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
                                                     and t_spent <= o["onset_s"]),
                          "detection_time_s": o["detection_time_s"], "wrong_lane": o["wrong_lane"],
                          "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"],
-                         "action_s": None if k < 0 else round(float(k * dt), 3), "action_lane": int(lane),
-                         "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, min(k, fl.budget.shape[1] - 1)]), 4),
+                         "action_s": None if k < 0 else round(float((1 + D.DECISION_FRAMES * (k + 1)) * D.FRAME_S), 3),
+                         "action_lane": int(lane),
+                         "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, k + 1]), 4),
                          **peak_probabilities(traces[i], fl, i, None if spent.size == 0 else int(spent[0])),
-                         **({"healthy_twin_spent_at_s": twin_spent.get(int(o["seed"]))} if o["damaging"] else {})})
+                         **({"healthy_twin_spent_at_s": twin_spent.get(int(o["seed"]), "not flown")}
+                            if o["damaging"] else {})})
     row = D.replay(traces, fl, rule)
     spent_healthy = (fl.lane == 0) & (fl.budget.max(axis=1) >= 1.0)
     keys = ("damaging_detected", "damaging_total", "omf_detected", "omf_total", "false_passivations",
             "healthy_flights", "wrong_lane", "early_passivations")
     damaging = [o for o in outcomes if o["damaging"]]
-    twin_spends = [o for o in damaging if twin_spent.get(int(o["seed"])) is not None]
+    twin_spends = [o for o in damaging if twin_spent.get(int(o["seed"]), None) is not None]
+    twin_keeps = [o for o in damaging if int(o["seed"]) in twin_spent and twin_spent[int(o["seed"])] is None]
     not_flown = sum(int(o["seed"]) not in twin_spent for o in damaging)  # a twin that diverged (fly_keep drops it)
     return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
             "replay_row": {k: row[k] for k in keys},
             "damaging_omf_flights": {"flights": len(damaging), "caught": sum(caught(o) for o in damaging),
                                      "healthy_twin_spends_budget": {"flights": len(twin_spends),
                                                                     "caught": sum(caught(o) for o in twin_spends)},
+                                     "healthy_twin_keeps_budget": {"flights": len(twin_keeps),
+                                                                   "caught": sum(caught(o) for o in twin_keeps)},
                                      "healthy_twin_not_flown": not_flown},
             "healthy_flights_spent_kept": {"flights": int(spent_healthy.sum()), "by_family": {
                 f: int(np.sum(spent_healthy & (np.asarray(family) == f))) for f in sorted(set(family))}},
