@@ -55,6 +55,13 @@ def suite_keep_flights(suite: str, data: str | None = None) -> tuple[D.Flights, 
     return fl, suite_families(suite, scenarios)
 
 
+def budget_spent_step(budget: np.ndarray) -> int | None:
+    """The first decision step of a keep-flight's budget row (``Flights.budget[i]``) at which it is
+    spent, None if never."""
+    spent = np.flatnonzero(budget >= 1.0)
+    return None if spent.size == 0 else int(spent[0])
+
+
 def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -> dict[int, float | None]:
     """seed -> when the healthy twin of each damaging OMF flight of ``suite`` (the same scenario
     without its OMF, flown with both actuators kept; cached in ``data`` as ``cases_<suite>_twins.npz``)
@@ -72,11 +79,8 @@ def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -
         raise ValueError(f"--data: {data}/cases_{suite}_twins.npz holds twins of flights that are not "
                          f"this suite's damaging ones (seeds {sorted(extra)[:3]}); remove it to fly them again")
     dt = D.DECISION_FRAMES * D.FRAME_S
-    out = {}
-    for j, seed in enumerate(tw.seeds):
-        spent = np.flatnonzero(tw.budget[j] >= 1.0)
-        out[int(seed)] = None if spent.size == 0 else round(float(spent[0] * dt), 3)
-    return out
+    steps = [budget_spent_step(b) for b in tw.budget]
+    return {int(seed): None if k is None else round(float(k * dt), 3) for seed, k in zip(tw.seeds, steps)}
 
 
 def peak_probabilities(trace: np.ndarray, fl: D.Flights, i: int, spent_step: int | None) -> dict:
@@ -116,9 +120,9 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
     stops = D.flown_steps(fl, traces.shape[1])
     for i, o in enumerate(outcomes):
         if (o["damaging"] and not caught(o)) or o["false_passivation"] or o["wrong_lane"] or o["early_passivation"]:
-            spent = np.flatnonzero(fl.budget[i] >= 1.0)
-            t_spent = None if spent.size == 0 else round(float(spent[0] * dt), 3)
-            k, lane = D.first_action(traces[i, :int(stops[i])], rule)  # as the replay: acted on at budget step k + 1
+            spent = budget_spent_step(fl.budget[i])
+            t_spent = None if spent is None else round(float(spent * dt), 3)
+            k, lane = D.first_action(traces[i, :int(stops[i])], rule)  # the replay's action
             rows.append({"seed": o["seed"], "family": family[i], "kind": o["kind"], "damaging": o["damaging"],
                          "onset_s": o["onset_s"], "frequency_hz": o["frequency_hz"], "amplitude": o["amplitude"],
                          "keep_spent_at_s": t_spent,
@@ -126,10 +130,10 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
                                                     and t_spent <= o["onset_s"]),
                          "detection_time_s": o["detection_time_s"], "wrong_lane": o["wrong_lane"],
                          "false_passivation": o["false_passivation"], "early_passivation": o["early_passivation"],
-                         "action_s": None if k < 0 else round(float((1 + D.DECISION_FRAMES * (k + 1)) * D.FRAME_S), 3),
+                         "action_s": None if k < 0 else round(float(D.passivation_time_s(k)), 3),
                          "action_lane": int(lane),
                          "budget_used_at_action": None if k < 0 else round(float(fl.budget[i, k + 1]), 4),
-                         **peak_probabilities(traces[i], fl, i, None if spent.size == 0 else int(spent[0])),
+                         **peak_probabilities(traces[i], fl, i, spent),
                          **({"healthy_twin_spent_at_s": twin_spent.get(int(o["seed"]), "not flown")}
                             if o["damaging"] else {})})
     row = D.replay(traces, fl, rule)
@@ -137,17 +141,17 @@ def cases(detector: str, suite: str, data: str | None = None) -> dict:
     keys = ("damaging_detected", "damaging_total", "omf_detected", "omf_total", "false_passivations",
             "healthy_flights", "wrong_lane", "early_passivations")
     damaging = [o for o in outcomes if o["damaging"]]
-    twin_spends = [o for o in damaging if twin_spent.get(int(o["seed"]), None) is not None]
-    twin_keeps = [o for o in damaging if int(o["seed"]) in twin_spent and twin_spent[int(o["seed"])] is None]
-    not_flown = sum(int(o["seed"]) not in twin_spent for o in damaging)  # a twin that diverged (fly_keep drops it)
+    twin = {"spends": [], "keeps": [], "not flown": []}  # a twin not flown: it diverged (fly_keep drops it)
+    for o in damaging:
+        t = twin_spent.get(int(o["seed"]), "not flown")
+        twin["not flown" if t == "not flown" else "keeps" if t is None else "spends"].append(o)
     return {"detector": detector, "suite": suite, "rule": card["decision_rule"],
             "replay_row": {k: row[k] for k in keys},
             "damaging_omf_flights": {"flights": len(damaging), "caught": sum(caught(o) for o in damaging),
-                                     "healthy_twin_spends_budget": {"flights": len(twin_spends),
-                                                                    "caught": sum(caught(o) for o in twin_spends)},
-                                     "healthy_twin_keeps_budget": {"flights": len(twin_keeps),
-                                                                   "caught": sum(caught(o) for o in twin_keeps)},
-                                     "healthy_twin_not_flown": not_flown},
+                                     **{f"healthy_twin_{k}_budget": {"flights": len(twin[k]),
+                                                                      "caught": sum(caught(o) for o in twin[k])}
+                                        for k in ("spends", "keeps")},
+                                     "healthy_twin_not_flown": len(twin["not flown"])},
             "healthy_flights_spent_kept": {"flights": int(spent_healthy.sum()), "by_family": {
                 f: int(np.sum(spent_healthy & (np.asarray(family) == f))) for f in sorted(set(family))}},
             "cases": rows}

@@ -455,19 +455,24 @@ def flown_steps(fl: Flights, steps: int) -> np.ndarray:
     return np.minimum(decision_steps(fl), np.minimum(spent, steps))
 
 
+def passivation_time_s(k: int) -> float:
+    """When a passivation decided at trace step ``k`` is latched: the frame after the window the
+    rule saw there (frame 1 + DECISION_FRAMES * (k + 1)), in s; the budget then is ``budget[:, k + 1]``."""
+    return (1 + DECISION_FRAMES * (k + 1)) * FRAME_S
+
+
 def replay_outcomes(traces: np.ndarray, fl: Flights, rule: DecisionRule) -> list[dict]:
     """The outcome records (hydro_env.outcome) of ``rule`` replayed on keep-flight traces, each up
     to the rule's first passivation, labelled ``damaging`` from the keep flight; the budget used
     after a passivation is approximated by the keep-flight's at that step."""
     steps = traces.shape[1]
-    ends = 1 + DECISION_FRAMES * np.arange(1, steps + 1)
     stops = flown_steps(fl, steps)
     out = []
     for f in range(len(fl)):
         stop = int(stops[f])
         k, lane = first_action(traces[f, :stop], rule)
         acted = k >= 0
-        t = ends[k] * FRAME_S if acted else None
+        t = passivation_time_s(k) if acted else None
         kind = KIND_NAME[int(fl.kind[f])]
         o = flight_outcome(int(fl.seeds[f]), kind, int(fl.lane[f]), float(fl.onset_s[f]), float(fl.frequency_hz[f]),
                            float(fl.amplitude[f]), tuple(t if acted and lane == ln else None for ln in (1, 2)),
