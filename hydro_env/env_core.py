@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -353,6 +354,33 @@ class PlantBatch:
         truncated[bad] = True
         return rewards, terminated, truncated
 
+    def fly_kept(self, scenarios) -> "KeptFlights":
+        """Plant i reset with ``scenarios[i]`` and every plant flown with both actuators kept (action
+        0) until the longest flight has ended: the features the computer sees at every frame, the
+        budget used after every decision step and the step where a plant diverged (the recorded
+        keep-flights of ``train.detector.fly_keep`` and the reference flights of
+        ``evaluate.model.omf_observability``). Every scenario is checked before any plant is reset."""
+        scenarios = list(scenarios)
+        if len(scenarios) != self.n:
+            raise ValueError(f"scenarios: one per plant is needed, {self.n}; got {len(scenarios)}")
+        prepared = [self.prepare(sc) for sc in scenarios]
+        for i, p in enumerate(prepared):
+            self.reset_prepared(i, p)
+        m, n = self.decision_frames, self.n
+        n_frames = self.n_frames.copy()
+        steps = int(math.ceil((int(n_frames.max()) - 1) / m))
+        features = np.zeros((n, 1 + steps * m, N_FEATURES))
+        features[:, 0] = self.history[:, -1]
+        budget_used = np.zeros((n, steps + 1))
+        diverged_step = np.full(n, -1, dtype=np.int64)
+        keep = np.zeros(n, dtype=np.int64)
+        for k in range(steps):
+            self.step(keep)
+            features[:, 1 + k * m:1 + (k + 1) * m] = self.feats
+            budget_used[:, k + 1] = self.damage_now.max(axis=1) / self.budget
+            diverged_step[(self.diverged_state >= 0) & (diverged_step < 0)] = k
+        return KeptFlights(features, budget_used, diverged_step, n_frames, self.frame_s, m)
+
     def _info_table(self, table: np.ndarray) -> np.ndarray:
         """Every plant's info values but the seed into ``table``, (n, len(INFO_KEYS) - 1) float64, in
         INFO_KEYS order."""
@@ -390,6 +418,24 @@ class PlantBatch:
         return flight_outcome(int(self.seeds[i]), kind, lane, float(self.omf_onset_s[i]),
                               float(self.omf_frequency_hz[i]), float(self.omf_amplitude[i]), t_pass,
                               worst / self.budget, float(self.frame[i] * self.frame_s))
+
+
+@dataclass(frozen=True)
+class KeptFlights:
+    """Flights flown with both actuators kept (``PlantBatch.fly_kept``), one row per scenario."""
+
+    features: np.ndarray  # (n, 1 + steps * decision_frames, N_FEATURES): physical units, frame j at t = j * frame_s
+    budget_used: np.ndarray  # (n, steps + 1): worst rupture point's damage / budget after each step (0: after reset)
+    diverged_step: np.ndarray  # (n,) int64: the first step whose frames are not a valid flight's; -1 never
+    n_frames: np.ndarray  # (n,) int64: frames of each scenario's flight (the rows run on to the longest)
+    frame_s: float  # computer frame period, s
+    decision_frames: int  # frames per decision step
+
+    def budget_by_frame(self) -> np.ndarray:
+        """The budget used after each frame, (n, 1 + steps * decision_frames): a step's value at each of
+        its frames (the damage is scored once per step)."""
+        return np.concatenate([self.budget_used[:, :1], np.repeat(self.budget_used[:, 1:], self.decision_frames,
+                                                                  axis=1)], axis=1)
 
 
 def _info_dict(row: list, seed: int) -> dict:

@@ -103,22 +103,9 @@ def fly_keep(scenarios: list[Scenario], family: str = "", batch_size: int = 64, 
     for b0 in range(0, len(scenarios), batch_size):
         chunk = scenarios[b0:b0 + batch_size]
         n = len(chunk)
-        batch = PlantBatch(config, n, parallel=n > 1)
-        for i, sc in enumerate(chunk):
-            batch.reset_plant(i, sc)
-        n_frames = batch.n_frames.copy()
-        steps = int(math.ceil((n_frames.max() - 1) / DECISION_FRAMES))
-        fr = np.zeros((n, 1 + steps * DECISION_FRAMES, 9), np.float32)
-        fr[:, 0] = _as_seen(batch.history[:, -1])
-        budget = np.zeros((n, steps + 1))
-        zeros = np.zeros(n, dtype=np.int64)
-        diverged_at = np.full(n, -1, dtype=np.int64)  # first step whose frames are not a valid flight's
-        for k in range(steps):
-            batch.step(zeros)
-            fr[:, 1 + k * DECISION_FRAMES:1 + (k + 1) * DECISION_FRAMES] = _as_seen(batch.feats)
-            budget[:, k + 1] = batch.damage_now.max(axis=1) / batch.budget
-            new = (batch.diverged_state >= 0) & (diverged_at < 0)
-            diverged_at[new] = k
+        flown = PlantBatch(config, n, parallel=n > 1).fly_kept(chunk)
+        fr = _as_seen(flown.features).astype(np.float32)
+        budget, n_frames, diverged_at = flown.budget_used, flown.n_frames, flown.diverged_step
         if (diverged_at >= 0).any():  # never trained on: a flight that diverged is dropped, and said so
             bad = np.flatnonzero(diverged_at >= 0)
             print(f"  fly_keep: {bad.size} of {n} flights diverged (seeds "

@@ -75,23 +75,11 @@ def fly_clean(scenarios: list[Scenario]) -> tuple[np.ndarray, np.ndarray, float]
     """Each scenario flown noise-free with both actuators kept: (features (n, frames, 9), budget used
     after each frame (n, frames), the frame period in s). Frame j is at t = j * frame period."""
     quiet = [dataclasses.replace(s, noise=SensorNoise(0.0, 0.0, 0.0, 0.0, 0.0)) for s in scenarios]
-    batch = PlantBatch(EnvConfig(decision_frames=DECISION_FRAMES, window_frames=DECISION_FRAMES), len(quiet))
-    for i, sc in enumerate(quiet):
-        batch.reset_plant(i, sc)
-    steps = int(math.ceil((int(batch.n_frames.max()) - 1) / DECISION_FRAMES))
-    n = len(quiet)
-    feats = np.zeros((n, 1 + steps * DECISION_FRAMES, batch.feats.shape[2]))
-    budget = np.zeros((n, 1 + steps * DECISION_FRAMES))
-    feats[:, 0] = batch.history[:, -1]
-    keep = np.zeros(n, dtype=np.int64)
-    for k in range(steps):
-        batch.step(keep)
-        sl = slice(1 + k * DECISION_FRAMES, 1 + (k + 1) * DECISION_FRAMES)
-        feats[:, sl] = batch.feats
-        budget[:, sl] = (batch.damage_now.max(axis=1) / batch.budget)[:, None]
-    if not np.isfinite(feats).all() or (batch.diverged_state >= 0).any():
+    flown = PlantBatch(EnvConfig(decision_frames=DECISION_FRAMES, window_frames=DECISION_FRAMES), len(quiet)).fly_kept(quiet)
+    feats, budget = flown.features, flown.budget_by_frame()
+    if not np.isfinite(feats).all() or (flown.diverged_step >= 0).any():
         raise FloatingPointError("omf_observability: a flight diverged; no index is computed from it")
-    return feats, budget, batch.frame_s
+    return feats, budget, flown.frame_s
 
 
 def d_prime(diff: np.ndarray, sig: np.ndarray) -> tuple[float, dict]:
