@@ -49,6 +49,12 @@ def test_metrics_on_hand_built_outcomes():
     assert (m["saveable_damaging_detected"], m["saveable_damaging_total"]) == (1, 1)
     assert m["saveable_damaging_detected_ci95"] == SC.wilson_interval(1, 1)
     assert (m["damaging_detected"], m["damaging_total"]) == (1, 2)  # the headline count is unchanged
+    assert (m["damaging_by_omf_detected"], m["damaging_by_omf_total"]) == (0, 0)  # no record says it
+    outs[2]["damaging_by_omf"], outs[3]["damaging_by_omf"] = False, True  # the caught one: its twin spends too
+    m = SC.leaderboard_row(outs)
+    assert (m["damaging_by_omf_detected"], m["damaging_by_omf_total"]) == (0, 1)
+    assert m["damaging_by_omf_detected_ci95"] == SC.wilson_interval(0, 1)
+    assert (m["saveable_damaging_detected"], m["saveable_damaging_total"]) == (1, 1)
 
 
 def test_suites_are_fixed():
@@ -228,10 +234,12 @@ def test_test_leaderboard_is_pinned():
             assert rows[name][k] == pytest.approx(v, rel=1e-9, abs=0), (name, k)
 
 
-def test_onset_oracle_tells_the_damaging_omfs_no_monitor_can_save():
+def test_onset_oracle_and_healthy_twin_tell_what_makes_a_flight_damaging():
     """The onset oracle passivates the failed lane at the first decision at or after the onset. A
     damaging OMF whose keep flight spends the budget before the onset (loads and manoeuvres alone) is
-    not saveable; a 1 Hz solid current is; the leaderboard counts the caught ones of each."""
+    not saveable, and its healthy twin (no OMF) spends the budget too, at the same time; a 1 Hz solid
+    current is saveable and its twin keeps the budget: the OMF makes it damaging. The leaderboard
+    counts the caught ones of each."""
     sweep = [s for s in B.suite_scenarios("sweep") if s.omf.kind == "electrical_solid" and s.omf.frequency_hz == 1.0]
     spent_early = [s for s in B.suite_scenarios("stress") if s.seed == 2721264548]  # extreme family, spring rupture
     pick = sweep[:1] + spent_early
@@ -241,12 +249,20 @@ def test_onset_oracle_tells_the_damaging_omfs_no_monitor_can_save():
     keep = [r for r in out if r["monitor"] == "keep"]
     assert [r["damaging"] for r in keep] == [True, True] and [r["saveable"] for r in keep] == [True, False]
     assert keep[1]["flight_s"] < spent_early[0].omf.onset_s  # the keep flight ended before the OMF began
+    assert [r["damaging_by_omf"] for r in out] == [True, True, False, False]
+    twin = FL.fly_healthy_twin(spent_early[0])
+    assert twin["kind"] is None and twin["structure_spent"] and twin["flight_s"] == keep[1]["flight_s"]
+    assert twin["seed"] == spent_early[0].seed and not FL.fly_healthy_twin(pick[0])["structure_spent"]
     rows = {r["monitor"]: r for r in SC.leaderboard(out)}
     assert (rows["keep"]["saveable_damaging_detected"], rows["keep"]["saveable_damaging_total"]) == (0, 1)
     assert rows["fusion"]["saveable_damaging_total"] == 1 and rows["fusion"]["damaging_total"] == 2
     assert rows["fusion"]["saveable_damaging_detected"] <= rows["fusion"]["damaging_detected"]
-    with pytest.raises(ValueError, match="no OMF"):
-        FL.fly_onset_oracle(next(s for s in B.suite_scenarios("dev") if s.omf is None))
+    assert rows["fusion"]["damaging_by_omf_total"] == 1 and rows["keep"]["damaging_by_omf_detected"] == 0
+    healthy = next(s for s in B.suite_scenarios("dev") if s.omf is None)
+    for f in (FL.fly_onset_oracle, FL.fly_healthy_twin):
+        with pytest.raises(ValueError, match="no OMF"):
+            f(healthy)
+    assert [r["damaging_by_omf"] for r in FL.fly_suite(pick, ["fusion"], jobs=1, oracle=False)] == [None] * 4
 
 
 def test_benchmark_help_names_every_suite():

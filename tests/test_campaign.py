@@ -172,6 +172,33 @@ def test_partial_campaign_resumes_without_recomputing(tmp_path, reference):
     assert C.read_manifest(out)["spec_hash"] == C.spec_hash(C.load_spec(spec(seed=4)))
 
 
+def test_a_campaign_begun_with_earlier_columns_resumes_with_them(tmp_path, reference):
+    """A campaign whose manifest predates the ``damaging_by_omf`` column: its shards keep the columns
+    it began with (written and read so), its records say None there, and the rest equals a new run."""
+    out = str(tmp_path / "old")
+    first = C.run_campaign(spec(), out, jobs=1, max_shards=1)
+    assert first["computed"] == [0]
+    man_path = os.path.join(out, "manifest.json")
+    man = json.load(open(man_path))
+    old_cols = [c for c in man["columns"] if c != "damaging_by_omf"]
+    assert len(old_cols) == len(man["columns"]) - 1
+    man["columns"] = old_cols
+    json.dump(man, open(man_path, "w"))
+    C.write_records(os.path.join(out, "shards", "shard-000000.csv"), reference[0][:6], "csv", tuple(old_cols))
+    assert C.run_campaign(spec(), out, jobs=1)["complete"]
+    for k in range(4):
+        with open(os.path.join(out, "shards", f"shard-{k:06d}.csv")) as fh:
+            assert fh.readline().strip().split(",") == old_cols
+    got = C.load_results(out)
+    assert any(r["damaging_by_omf"] is not None for r in reference[0])  # the new run labels its damaging OMFs
+    assert all(r["damaging_by_omf"] is None for r in got)
+    assert got == [{**r, "damaging_by_omf": None} for r in reference[0]]
+    man["columns"] = old_cols[:-1]  # a column set no version wrote
+    json.dump(man, open(man_path, "w"))
+    with pytest.raises(C.ShardError, match="not this version's"):
+        C.load_results(out)
+
+
 def test_run_suite_order_does_not_depend_on_jobs():
     sc = B.suite_scenarios("smoke", 3)
     a = FL.fly_suite(sc, ["force_fight"], jobs=1, progress=False)
@@ -326,7 +353,7 @@ def test_truncated_or_empty_shard_is_a_clear_error(tmp_path, reference):
     with pytest.raises(C.ShardError, match="expected 6"):
         C.load_results(str(out))
     p.write_text(full[:len(full) - 30])  # cut inside the last line
-    with pytest.raises(C.ShardError, match=r"shard-000001.csv: line 7 has \d+ of 23 columns"):
+    with pytest.raises(C.ShardError, match=r"shard-000001.csv: line 7 has \d+ of 24 columns"):
         C.run_campaign(spec(), str(out))
     p.write_text("")
     with pytest.raises(C.ShardError, match="shard-000001.csv: empty shard file"):

@@ -9,6 +9,7 @@ through here; the records are hydro_env.outcome's, scored by evaluate.benchmark.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
@@ -82,6 +83,16 @@ def fly_onset_oracle(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> d
             return env.outcome()
 
 
+def fly_healthy_twin(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
+    """``scenario`` without its OMF (the same seed, rig, loads, tolerances and noise), both actuators
+    kept to the end: its outcome record. When this flight spends the budget too, an OMF flight is
+    damaging with or without its OMF (the loads and the force fight of the rig's tolerances spend
+    it); when it keeps the budget, the OMF is what spends it."""
+    if scenario.omf is None:
+        raise ValueError("fly_healthy_twin: the scenario has no OMF")
+    return fly(make_monitor(KEEP), dataclasses.replace(scenario, omf=None), env)
+
+
 def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,
                   env: ElevatorOMFEnv | None = None, oracle: bool = True) -> list[dict]:
     """Every monitor (label -> monitor) on every scenario: the outcome records, scenario by scenario,
@@ -89,9 +100,11 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
     comes from the ``"keep"`` monitor's flight when ``monitors`` has one (it must then be first),
     else from ``damaging_seeds`` (the seeds of the damaging OMF scenarios, known from a keep flight
     flown before). With the keep reference, a damaging OMF is also flown under the onset oracle
-    (:func:`fly_onset_oracle`) and every record gets ``saveable``: True when that flight keeps the
-    budget, False when even it spends it; None for a flight that is not a damaging OMF, when the
-    damaging seeds come from elsewhere, or with ``oracle`` False (no extra flight)."""
+    (:func:`fly_onset_oracle`) and as its healthy twin (:func:`fly_healthy_twin`), and every record
+    gets ``saveable``: True when the oracle's flight keeps the budget, False when even it spends it,
+    and ``damaging_by_omf``: True when the twin keeps the budget (the OMF is what spends it), False
+    when the twin spends it too; both None for a flight that is not a damaging OMF, when the
+    damaging seeds come from elsewhere, or with ``oracle`` False (no extra flights)."""
     labels = list(monitors)
     if KEEP in monitors:
         if labels[0] != KEEP:
@@ -104,17 +117,19 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
     out = []
     for sc in scenarios:
         rows = fly_all(monitors, sc, env)
-        saveable = None
+        saveable = by_omf = None
         if KEEP in rows:
             dmg = rows[KEEP]["structure_spent"]
             if oracle and dmg and sc.omf is not None:
                 saveable = not fly_onset_oracle(sc, env)["structure_spent"]
+                by_omf = not fly_healthy_twin(sc, env)["structure_spent"]
         else:
             dmg = sc.seed in damaging_seeds
         for label, r in rows.items():
             r["monitor"] = label
             r["damaging"] = bool(r["kind"] is not None and dmg)
             r["saveable"] = saveable if r["damaging"] else None
+            r["damaging_by_omf"] = by_omf if r["damaging"] else None
             out.append(r)
     return out
 
@@ -136,7 +151,8 @@ def fly_suite(scenarios: list[Scenario], specs: list[str], jobs: int | None = No
     (``backend`` "local", a process pool of ``jobs``) or a Ray cluster (``backend`` "ray", ``address``
     None for a local instance, "auto" or "ray://host:10001"; evaluate/scaleout/backends.py).
     Records come in scenario order, each scenario's in ``["keep", *specs]`` order, whatever the
-    backend or the number of jobs; ``oracle``: label ``saveable`` (:func:`fly_scenarios`)."""
+    backend or the number of jobs; ``oracle``: label ``saveable`` and ``damaging_by_omf``
+    (:func:`fly_scenarios`)."""
     check_backend(backend)
     specs = list(dict.fromkeys([KEEP] + [s for s in specs if s != KEEP]))
     for s in specs:  # fail fast, in this process, on a bad name
@@ -164,4 +180,5 @@ def _bar(done, total, t0):
     sys.stderr.flush()
 
 
-__all__ = ["KEEP", "damaging_seeds", "fly", "fly_all", "fly_onset_oracle", "fly_scenarios", "fly_suite"]
+__all__ = ["KEEP", "damaging_seeds", "fly", "fly_all", "fly_healthy_twin", "fly_onset_oracle", "fly_scenarios",
+           "fly_suite"]

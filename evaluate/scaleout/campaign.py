@@ -74,8 +74,12 @@ COLUMNS = (
     ("passivated_2", bool, False), ("detected", bool, False), ("detection_time_s", float, True),
     ("wrong_lane", bool, False), ("false_passivation", bool, False), ("early_passivation", bool, False),
     ("structure_spent", bool, False), ("damaging", bool, False), ("saveable", bool, True),
+    ("damaging_by_omf", bool, True),
 )
 COLUMN_NAMES = tuple(c[0] for c in COLUMNS)
+# a campaign keeps the columns its manifest was created with: one begun before a column was added
+# is resumed, read and summarised without it (its records say None there, the summary counts 0 / 0)
+EARLIER_COLUMN_SETS = (COLUMN_NAMES[:-1],)
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")  # a campaign name is a folder name
 MAX_CAMPAIGN_FLIGHTS = 100_000_000  # ~1e7 CPU-s of 4 s flights: a large cluster's week
 MANIFEST_KEYS = ("name", "spec_hash", "n_flights", "n_shards", "format", "columns")
@@ -420,10 +424,19 @@ def _shard_path(out_dir: str, k: int, fmt: str) -> str:
     return os.path.join(out_dir, "shards", f"shard-{k:06d}.{fmt}")
 
 
-def _arrow_schema():
+def campaign_columns(man: Mapping) -> tuple:
+    """The record columns of the campaign ``man`` (its manifest, or a spec: the current columns)."""
+    cols = tuple(man.get("columns") or COLUMN_NAMES)
+    if cols != COLUMN_NAMES and cols not in EARLIER_COLUMN_SETS:
+        raise ShardError(f"the campaign's columns {list(cols)} are not this version's {list(COLUMN_NAMES)} nor an "
+                         f"earlier one: rerun it with --rebuild, or read it with the version that wrote it")
+    return cols
+
+
+def _arrow_schema(columns: tuple = COLUMN_NAMES):
     import pyarrow as pa
     t = {int: pa.int64(), float: pa.float64(), str: pa.string(), bool: pa.bool_()}
-    return pa.schema([pa.field(n, t[ty], nullable=nl) for n, ty, nl in COLUMNS])
+    return pa.schema([pa.field(n, t[ty], nullable=nl) for n, ty, nl in COLUMNS if n in columns])
 
 
 def _require_pyarrow():
@@ -435,21 +448,22 @@ def _require_pyarrow():
                           "(or use format: csv)") from exc
 
 
-def write_records(path: str, records: list[dict], fmt: str) -> None:
-    """Atomically: a temporary file, then a rename (a killed run leaves no half shard)."""
+def write_records(path: str, records: list[dict], fmt: str, columns: tuple = COLUMN_NAMES) -> None:
+    """Atomically: a temporary file, then a rename (a killed run leaves no half shard); ``columns``:
+    the campaign's (``campaign_columns``), the records' other keys left out."""
     tmp = f"{path}.tmp-{os.getpid()}"
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
-        table = pa.Table.from_pylist(records, schema=_arrow_schema())
+        table = pa.Table.from_pylist([{c: r[c] for c in columns} for r in records], schema=_arrow_schema(columns))
         pq.write_table(table, tmp)
     else:
         with open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(COLUMN_NAMES)
+            w.writerow(columns)
             for r in records:
                 w.writerow(["" if r[c] is None else repr(r[c]) if isinstance(r[c], float) else r[c]
-                            for c in COLUMN_NAMES])
+                            for c in columns])
     os.replace(tmp, path)
 
 
@@ -460,14 +474,20 @@ class ShardError(ValueError):
 _BAD_SHARD = "delete it and rerun the campaign to recompute it"
 
 
-def read_records(path: str) -> list[dict]:
-    """The records of one shard file; ShardError for an empty or unreadable one."""
+def read_records(path: str, columns: tuple = COLUMN_NAMES) -> list[dict]:
+    """The records of one shard file of a campaign with ``columns`` (``campaign_columns``), every
+    column of this version in each (None where the campaign has none); ShardError for an empty or
+    unreadable one, or one with other columns."""
+    missing = {c: None for c in COLUMN_NAMES if c not in columns}
     if path.endswith(".parquet"):
         import pyarrow.parquet as pq
         try:
-            return pq.read_table(path).to_pylist()
+            table = pq.read_table(path)
         except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
             raise ShardError(f"{path}: not a readable parquet shard ({exc}): {_BAD_SHARD}") from None
+        if tuple(table.column_names) != tuple(columns):
+            raise ShardError(f"{path}: unexpected columns {table.column_names}: {_BAD_SHARD}")
+        return [{**r, **missing} for r in table.to_pylist()]
     conv = {int: int, float: float, str: str, bool: lambda s: s == "True"}
     out = []
     with open(path, newline="") as fh:
@@ -475,16 +495,16 @@ def read_records(path: str) -> list[dict]:
         head = next(rd, None)
         if head is None:
             raise ShardError(f"{path}: empty shard file: {_BAD_SHARD}")
-        if tuple(head) != COLUMN_NAMES:
+        if tuple(head) != tuple(columns):
             raise ShardError(f"{path}: unexpected columns {head}: {_BAD_SHARD}")
-        types = [(ty, nl) for _, ty, nl in COLUMNS]
+        types = [(ty, nl) for n, ty, nl in COLUMNS if n in columns]
         for line, row in enumerate(rd, start=2):
-            if len(row) != len(COLUMN_NAMES):
-                raise ShardError(f"{path}: line {line} has {len(row)} of {len(COLUMN_NAMES)} columns (a truncated "
+            if len(row) != len(columns):
+                raise ShardError(f"{path}: line {line} has {len(row)} of {len(columns)} columns (a truncated "
                                  f"file?): {_BAD_SHARD}")
             try:
-                out.append({n: (None if (nl and v == "") else conv[ty](v))
-                            for n, v, (ty, nl) in zip(COLUMN_NAMES, row, types)})
+                out.append({**{n: (None if (nl and v == "") else conv[ty](v))
+                               for n, v, (ty, nl) in zip(columns, row, types)}, **missing})
             except ValueError as exc:
                 raise ShardError(f"{path}: line {line}: {exc}: {_BAD_SHARD}") from None
     return out
@@ -496,7 +516,7 @@ def read_shard(out_dir: str, k: int, man: Mapping) -> list[dict]:
     p = _shard_path(out_dir, k, man["format"])
     if not os.path.exists(p):
         raise ShardError(f"{out_dir}: shard {k} is missing: the campaign is not finished (rerun it to resume)")
-    recs = read_records(p)
+    recs = read_records(p, campaign_columns(man))
     lo, hi = k * man["shard_size"], min((k + 1) * man["shard_size"], man["n_flights"])
     n_mon = len(man["monitors"])
     want = [i for i in range(lo, hi) for _ in range(n_mon)]
@@ -550,7 +570,9 @@ def summarise(out_dir: str, spec: Mapping) -> list[dict]:
     """Benchmark metrics per monitor, overall and per ``summary.group_by`` group, shard by shard."""
     accs: dict[tuple, Tally] = {}
     group_by = spec["summary"]["group_by"]
-    man = {**spec, "monitors": [m["label"] for m in spec["monitors"]]}
+    stored = read_manifest(out_dir)  # the columns the campaign began with (campaign_columns)
+    man = {**spec, "monitors": [m["label"] for m in spec["monitors"]],
+           "columns": stored["columns"] if stored else list(COLUMN_NAMES)}
     for k in range(n_shards(spec)):
         for o in read_shard(out_dir, k, man):
             for gb in group_by:
@@ -674,6 +696,7 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
         _require_pyarrow()
     check_output_dir(out_dir, "campaign output folder (--out)")
     man = prepare(out_dir, spec, rebuild)
+    columns = campaign_columns(man)  # a campaign resumed keeps the columns it began with
     total = man["n_shards"]
     present = set(os.listdir(os.path.join(out_dir, "shards")))
     done = [k for k in range(total) if os.path.basename(_shard_path(out_dir, k, spec["format"])) in present]
@@ -690,7 +713,7 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
             t0 = time.perf_counter()  # flights/s from here: Ray's start-up is reported apart
             for j, (i, recs) in enumerate(be.imap(run_shard, [(spec, k) for k in todo])):
                 k = todo[i]
-                write_records(_shard_path(out_dir, k, spec["format"]), recs, spec["format"])
+                write_records(_shard_path(out_dir, k, spec["format"]), recs, spec["format"], columns)
                 computed.append(k)
                 n_fl += len(recs) // len(spec["monitors"])
                 if progress:
