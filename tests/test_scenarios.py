@@ -483,3 +483,13 @@ def test_scenario_mixture_draws_each_component_by_weight_and_round_trips():
         ScenarioMixture(({"nope": 1},), (1.0,))
     with pytest.raises(ValueError, match=r"ScenarioMixture.names"):
         ScenarioMixture((a, b), (1.0, 1.0), ("one",))
+
+
+def test_healthy_twin_is_the_same_flight_without_its_omf():
+    from hydro_env.scenarios import ScenarioGenerator
+    sc = next(s for s in ScenarioGenerator(healthy_fraction=0.0).suite("twin", 3) if s.omf is not None)
+    twin = sc.healthy_twin()
+    assert twin.omf is None and sc.omf is not None  # the original is untouched (frozen)
+    a, b = sc.to_dict(), twin.to_dict()
+    assert {k for k in a if a[k] != b[k]} == {"omf"}
+    assert twin.healthy_twin() == twin

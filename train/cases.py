@@ -20,7 +20,6 @@ passivation is not seen here; the benchmark (the env flown to its end) counts th
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
@@ -72,7 +71,7 @@ def healthy_twins_spent_at(suite: str, fl: D.Flights, data: str | None = None) -
     foreign = [int(s) for s in fl.seeds[fl.damaging] if int(s) not in by_seed]
     if foreign:
         raise ValueError(f"healthy_twins_spent_at: flights {foreign[:3]} are not flights of {suite!r}")
-    twins = [dataclasses.replace(by_seed[int(s)], omf=None) for s in fl.seeds[fl.damaging]]
+    twins = [by_seed[int(s)].healthy_twin() for s in fl.seeds[fl.damaging]]
     tw = cached_flights(data, f"cases_{suite}_twins", lambda: D.fly_keep(twins, family=suite))
     extra = set(int(x) for x in tw.seeds) - set(int(x) for x in fl.seeds[fl.damaging])
     if extra:

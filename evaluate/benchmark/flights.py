@@ -9,7 +9,6 @@ through here; the records are hydro_env.outcome's, scored by evaluate.benchmark.
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 import time
@@ -90,7 +89,7 @@ def fly_healthy_twin(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> d
     it); when it keeps the budget, the OMF is what spends it."""
     if scenario.omf is None:
         raise ValueError("fly_healthy_twin: the scenario has no OMF")
-    return fly(make_monitor(KEEP), dataclasses.replace(scenario, omf=None), env)
+    return fly(make_monitor(KEEP), scenario.healthy_twin(), env)
 
 
 def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,

@@ -105,7 +105,7 @@ def observability(scenario: Scenario, window_s: float | None = None) -> dict:
     if window_s is not None and not (isinstance(window_s, (int, float)) and math.isfinite(window_s) and window_s > 0):
         raise ValueError(f"window_s: a positive number of seconds or None, got {window_s!r}")
     liquid = scenario.omf.kind in LIQUID_KINDS
-    twin = dataclasses.replace(scenario, omf=None)
+    twin = scenario.healthy_twin()
     flights = [scenario, twin] + ([dataclasses.replace(scenario, omf=mirror_omf(scenario.omf))] if liquid else [])
     feats, budget, frame_s = fly_clean(flights)
     n_frames = min(feats.shape[1], scenario.n_frames(frame_s))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -129,6 +129,12 @@ class Scenario(Checked):
     @property
     def healthy(self) -> bool:
         return self.omf is None
+
+    def healthy_twin(self) -> "Scenario":
+        """The same flight without its OMF: seed (hence the sensor-noise draws), rig tolerances,
+        command, hinge moments and gusts unchanged. Flown kept, it shows what the loads and the
+        rig's force fight spend alone (the benchmark's ``damaging_by_omf``)."""
+        return replace(self, omf=None)
 
     def n_frames(self, frame_period_s: float = FRAME_PERIOD_S) -> int:
         """Computer frames in the flight (rounded as simulate() rounds)."""
