@@ -55,6 +55,11 @@ def test_metrics_on_hand_built_outcomes():
     assert (m["damaging_by_omf_detected"], m["damaging_by_omf_total"]) == (0, 1)
     assert m["damaging_by_omf_detected_ci95"] == SC.wilson_interval(0, 1)
     assert (m["saveable_damaging_detected"], m["saveable_damaging_total"]) == (1, 1)
+    assert (m["saveable_by_omf_detected"], m["saveable_by_omf_total"]) == (0, 0)  # no flight is both
+    outs[2]["damaging_by_omf"] = True
+    m = SC.leaderboard_row(outs)
+    assert (m["saveable_by_omf_detected"], m["saveable_by_omf_total"]) == (1, 1)
+    assert (m["damaging_by_omf_detected"], m["damaging_by_omf_total"]) == (1, 2)
 
 
 def test_suites_are_fixed():
@@ -258,6 +263,7 @@ def test_onset_oracle_and_healthy_twin_tell_what_makes_a_flight_damaging():
     assert rows["fusion"]["saveable_damaging_total"] == 1 and rows["fusion"]["damaging_total"] == 2
     assert rows["fusion"]["saveable_damaging_detected"] <= rows["fusion"]["damaging_detected"]
     assert rows["fusion"]["damaging_by_omf_total"] == 1 and rows["keep"]["damaging_by_omf_detected"] == 0
+    assert rows["fusion"]["saveable_by_omf_total"] == 1  # the 1 Hz solid current is both
     healthy = next(s for s in B.suite_scenarios("dev") if s.omf is None)
     for f in (FL.fly_onset_oracle, FL.fly_healthy_twin):
         with pytest.raises(ValueError, match="no OMF"):

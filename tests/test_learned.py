@@ -773,10 +773,11 @@ def test_gated_detector_is_its_isolator_capped_by_its_gate(tmp_path, flights, ti
 
 def test_recorded_evaluations_are_of_the_suites_as_they_are():
     """The held-out rows in the cards' eval.json were flown on the suites the code builds today (hash
-    and size), and each row adds up: its healthy flights are the suite's, saveable catches are catches."""
+    and size), and each row adds up: its healthy flights are the suite's, saveable catches and catches
+    of flights damaging by their OMF are catches."""
     from evaluate.benchmark.suites import suite_hash
     root = os.path.join(os.path.dirname(__file__), "..", "policies")
-    checked = 0
+    checked = by_omf = 0
     for name, key in (("cnn_omf_ens", None), ("cnn_omf_wide", "heldout_fresh"), ("cnn_omf_valve", None),
                       ("cnn_omf_six", None), ("cnn_omf_quad", None), ("cnn_omf_six18k", None)):
         ev = json.load(open(os.path.join(root, name, "eval.json")))
@@ -787,6 +788,10 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                 assert r["healthy_flights"] == sum(x.omf is None for x in sc)
                 assert r["saveable_damaging_detected"] <= min(r["damaging_detected"], r["saveable_damaging_total"])
                 assert r["saveable_damaging_total"] <= r["damaging_total"] <= r["omf_total"]
+                if "damaging_by_omf_total" in r:  # rows flown since the benchmark flies healthy twins
+                    assert r["damaging_by_omf_detected"] <= min(r["damaging_detected"], r["damaging_by_omf_total"])
+                    assert r["damaging_by_omf_total"] <= r["damaging_total"]
+                    by_omf += 1
                 checked += 1
     # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
     # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion; cnn_omf_quad: test,

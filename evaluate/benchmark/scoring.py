@@ -10,7 +10,8 @@ lane), and of them the *saveable* ones (records with ``saveable`` True: the onse
 passivates the failed lane at the onset, keeps their budget; the others no monitor can save) and
 the ones *damaging by their OMF* (records with ``damaging_by_omf`` True: the flight's healthy twin,
 its scenario without the OMF, keeps the budget; in the others the loads and the rig's force fight
-spend it with or without the OMF), false passivations (and per flight hour), wrong-lane and early passivations, all OMFs
+spend it with or without the OMF), and the ones that are both, *a monitor's to save* (the OMF spends
+the budget and a passivation at its onset keeps it), false passivations (and per flight hour), wrong-lane and early passivations, all OMFs
 detected, latency in ms and in OMF periods, budget used, the small liquid currents isolated and
 the smallest liquid current detected, Wilson 95 % intervals of the rates, and the S-N ``score``:
 the mean over flights of 1 - budget used (0 for a wrong-lane or early passivation, and for any
@@ -70,7 +71,7 @@ class Tally:
     def __init__(self):
         self.n = self.n_omf = self.n_healthy = self.damaging = self.caught = self.detected = 0
         self.false = self.early = self.wrong = self.small = self.small_ok = 0
-        self.saveable = self.saveable_caught = self.by_omf = self.by_omf_caught = 0
+        self.saveable = self.saveable_caught = self.by_omf = self.by_omf_caught = self.both = self.both_caught = 0
         self.healthy_s = 0.0
         self.liquid_min = math.inf
         self.per_flight, self.lat_s, self.lat_periods, self.budget = array("d"), array("d"), array("d"), array("d")
@@ -92,6 +93,9 @@ class Tally:
         if o.get("damaging_by_omf"):
             self.by_omf += 1
             self.by_omf_caught += caught(o)
+            if o.get("saveable"):
+                self.both += 1
+                self.both_caught += caught(o)
         if o["detected"]:
             self.detected += 1
             self.lat_s.append(o["detection_time_s"] - o["onset_s"])
@@ -125,6 +129,8 @@ class Tally:
             "saveable_damaging_detected_ci95": wilson_interval(self.saveable_caught, self.saveable),
             "damaging_by_omf_detected": self.by_omf_caught, "damaging_by_omf_total": self.by_omf,
             "damaging_by_omf_detected_ci95": wilson_interval(self.by_omf_caught, self.by_omf),
+            "saveable_by_omf_detected": self.both_caught, "saveable_by_omf_total": self.both,
+            "saveable_by_omf_detected_ci95": wilson_interval(self.both_caught, self.both),
             "false_passivation_ci95": wilson_interval(self.false, self.n_healthy),
             "wrong_lane_ci95": wilson_interval(self.wrong, self.n_omf),
             "small_liquid_isolated": self.small_ok, "small_liquid_total": self.small,
