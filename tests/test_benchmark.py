@@ -277,3 +277,29 @@ def test_benchmark_help_names_every_suite():
     sub = next(a for a in build_parser()._actions if a.dest == "command").choices["benchmark"]
     text = next(a for a in sub._actions if a.dest == "suite").help
     assert [n for n in B.SUITES if n not in text.replace("|", " ").split()] == []
+
+
+def test_a_reference_flight_that_diverges_gives_no_label(monkeypatch):
+    """The onset oracle's or the twin's flight diverging is said (PlantDivergedError naming the seed),
+    and the benchmark then leaves that label None instead of reading a cut-short flight as kept."""
+    import numpy as np
+    from hydro_env.env import ElevatorOMFEnv
+    from hydro_env.simulate import PlantDivergedError
+    sc = next(s for s in B.suite_scenarios("sweep") if s.omf.kind == "electrical_solid" and s.omf.frequency_hz == 1.0)
+    env = ElevatorOMFEnv()
+    real_reset = env.reset
+
+    def corrupted_reset(**kw):
+        out = real_reset(**kw)
+        env.batch.x[0, 0] = np.nan
+        return out
+    env.reset = corrupted_reset
+    for f in (FL.fly_healthy_twin, FL.fly_onset_oracle):
+        with pytest.raises(PlantDivergedError, match=f"reference flight of scenario seed {sc.seed} diverged"):
+            f(sc, env)
+
+    def diverged(scenario, env=None):
+        raise PlantDivergedError("test")
+    monkeypatch.setattr(FL, "fly_healthy_twin", diverged)
+    keep = FL.fly_scenarios({"keep": FL.make_monitor("keep")}, [sc])
+    assert keep[0]["damaging"] and keep[0]["saveable"] is True and keep[0]["damaging_by_omf"] is None

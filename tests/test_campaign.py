@@ -195,8 +195,18 @@ def test_a_campaign_begun_with_earlier_columns_resumes_with_them(tmp_path, refer
     assert got == [{**r, "damaging_by_omf": None} for r in reference[0]]
     man["columns"] = old_cols[:-1]  # a column set no version wrote
     json.dump(man, open(man_path, "w"))
-    with pytest.raises(C.ShardError, match="not this version's"):
+    with pytest.raises(C.ShardError, match="not this version's.*--rebuild"):
         C.load_results(out)
+    rebuilt = C.run_campaign(spec(), out, jobs=1, rebuild=True)  # --rebuild: flown again with today's columns
+    assert rebuilt["computed"] == [0, 1, 2, 3] and C.read_manifest(out)["columns"] == list(C.COLUMN_NAMES)
+    assert C.load_results(out) == reference[0]
+    assert tuple(old_cols) in C.EARLIER_COLUMN_SETS
+    pytest.importorskip("pyarrow")  # parquet shards of the earlier columns read the same way
+    p = os.path.join(out, "old.parquet")
+    C.write_records(p, reference[0][:6], "parquet", tuple(old_cols))
+    assert C.read_records(p, tuple(old_cols)) == [{**r, "damaging_by_omf": None} for r in reference[0][:6]]
+    with pytest.raises(C.ShardError, match="unexpected columns"):
+        C.read_records(p)
 
 
 def test_run_suite_order_does_not_depend_on_jobs():

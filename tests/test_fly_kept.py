@@ -69,3 +69,15 @@ def test_fly_kept_names_the_step_where_a_plant_diverged():
     assert hit.diverged_step.tolist() == [-1, 3, -1]
     np.testing.assert_array_equal(hit.features[[0, 2]], clean.features[[0, 2]])
     np.testing.assert_array_equal(hit.budget_used[1, :4], clean.budget_used[1, :4])
+
+
+def test_fly_kept_flies_to_the_longest_flight_and_a_short_one_as_alone():
+    short = GEN.suite("fly_kept_short", 1)[0]
+    long = ScenarioGenerator(duration_s=1.4, segment_duration_range_s=(0.2, 0.8)).suite("fly_kept_long", 1)[0]
+    cfg = EnvConfig(decision_frames=10, window_frames=10)
+    both = PlantBatch(cfg, 2, parallel=True).fly_kept([short, long])
+    alone = PlantBatch(cfg, 1).fly_kept([short])
+    assert both.n_frames.tolist() == [500, 700] and both.features.shape[1] == 1 + 70 * 10
+    assert alone.features.shape[1] == 1 + 50 * 10
+    np.testing.assert_array_equal(both.features[0, :501], alone.features[0])
+    np.testing.assert_array_equal(both.budget_used[0, :51], alone.budget_used[0])

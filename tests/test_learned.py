@@ -792,6 +792,10 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
                     assert r["damaging_by_omf_detected"] <= min(r["damaging_detected"], r["damaging_by_omf_total"])
                     assert r["damaging_by_omf_total"] <= r["damaging_total"]
                     by_omf += 1
+                if "saveable_by_omf_total" in r:
+                    assert r["saveable_by_omf_detected"] <= min(r["saveable_damaging_detected"],
+                                                                r["damaging_by_omf_detected"])
+                    assert r["saveable_by_omf_total"] <= min(r["saveable_damaging_total"], r["damaging_by_omf_total"])
                 checked += 1
     # cnn_omf_valve: 7 suites with fusion, 2 with cnn_omf_ens too; cnn_omf_six: stress_d and wide_d with
     # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion; cnn_omf_quad: test,

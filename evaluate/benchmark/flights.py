@@ -9,12 +9,15 @@ through here; the records are hydro_env.outcome's, scored by evaluate.benchmark.
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
 from typing import Iterable, Mapping
 
 from hydro_env.env import ElevatorOMFEnv
+from hydro_env.env_core import STATE_NAMES
+from hydro_env.simulate import PlantDivergedError
 from hydro_env.scenarios import Scenario
 from monitors.registry import make_monitor
 
@@ -66,30 +69,48 @@ def fly_all(monitors: Mapping[str, object], scenario: Scenario, env: ElevatorOMF
     return {name: out[name] for name in monitors}
 
 
-def fly_onset_oracle(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
-    """``scenario`` with its failed lane passivated at the first decision at or after the OMF onset,
-    the truth known: the earliest right passivation a monitor can make without an early one. Its
-    outcome record; when even this flight spends the budget, no monitor can save it (the budget went
-    to loads and manoeuvres before the onset, or the remaining actuator spends it alone after)."""
-    if scenario.omf is None:
-        raise ValueError("fly_onset_oracle: the scenario has no OMF")
+def _fly_reference(scenario: Scenario, env: ElevatorOMFEnv | None, lane: int, at_s: float) -> dict:
+    """``scenario`` kept, lane ``lane`` passivated at the first decision at or after ``at_s`` (0: never);
+    its outcome record. PlantDivergedError when the plant diverged: no label comes from that flight."""
     env = env or ElevatorOMFEnv()
     _obs, info = env.reset(options={"scenario": scenario})
-    lane, onset = int(scenario.omf.lane), float(scenario.omf.onset_s)
     while True:
-        _obs, _r, term, trunc, info = env.step(lane if info["time_s"] >= onset else 0)
+        _obs, _r, term, trunc, info = env.step(lane if info["time_s"] >= at_s else 0)
+        if info["diverged"]:
+            raise PlantDivergedError(f"the reference flight of scenario seed {scenario.seed} diverged (state "
+                                     f"{STATE_NAMES[info['diverged_state']]!r} at t = {info['time_s']:.3f} s)")
         if term or trunc:
             return env.outcome()
 
 
+def fly_onset_oracle(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
+    """``scenario`` with its failed lane passivated at the first decision at or after the OMF onset,
+    the truth known: the earliest right passivation a monitor can make without an early one. Its
+    outcome record; when even this flight spends the budget, no monitor can save it (the budget went
+    to loads and manoeuvres before the onset, or the remaining actuator spends it alone after).
+    PlantDivergedError if the flight diverged."""
+    if scenario.omf is None:
+        raise ValueError("fly_onset_oracle: the scenario has no OMF")
+    return _fly_reference(scenario, env, int(scenario.omf.lane), float(scenario.omf.onset_s))
+
+
 def fly_healthy_twin(scenario: Scenario, env: ElevatorOMFEnv | None = None) -> dict:
-    """``scenario`` without its OMF (the same seed, rig, loads, tolerances and noise), both actuators
-    kept to the end: its outcome record. When this flight spends the budget too, an OMF flight is
-    damaging with or without its OMF (the loads and the force fight of the rig's tolerances spend
-    it); when it keeps the budget, the OMF is what spends it."""
+    """``scenario`` without its OMF (``Scenario.healthy_twin``: the same seed, rig, loads, tolerances
+    and noise), both actuators kept to the end: its outcome record. When this flight spends the
+    budget too, an OMF flight is damaging with or without its OMF (the loads and the force fight of
+    the rig's tolerances spend it); when it keeps the budget, the OMF is what spends it.
+    PlantDivergedError if the flight diverged."""
     if scenario.omf is None:
         raise ValueError("fly_healthy_twin: the scenario has no OMF")
-    return fly(make_monitor(KEEP), scenario.healthy_twin(), env)
+    return _fly_reference(scenario.healthy_twin(), env, 0, math.inf)
+
+
+def _keeps_budget(fly_reference, scenario: Scenario, env) -> bool | None:
+    """Whether the reference flight keeps the budget; None when it diverged (no label)."""
+    try:
+        return not fly_reference(scenario, env)["structure_spent"]
+    except PlantDivergedError:
+        return None
 
 
 def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,
@@ -103,7 +124,8 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
     gets ``saveable``: True when the oracle's flight keeps the budget, False when even it spends it,
     and ``damaging_by_omf``: True when the twin keeps the budget (the OMF is what spends it), False
     when the twin spends it too; both None for a flight that is not a damaging OMF, when the
-    damaging seeds come from elsewhere, or with ``oracle`` False (no extra flights)."""
+    damaging seeds come from elsewhere, with ``oracle`` False (no extra flights), and each None when
+    its own flight diverged."""
     labels = list(monitors)
     if KEEP in monitors:
         if labels[0] != KEEP:
@@ -120,8 +142,8 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
         if KEEP in rows:
             dmg = rows[KEEP]["structure_spent"]
             if oracle and dmg and sc.omf is not None:
-                saveable = not fly_onset_oracle(sc, env)["structure_spent"]
-                by_omf = not fly_healthy_twin(sc, env)["structure_spent"]
+                saveable = _keeps_budget(fly_onset_oracle, sc, env)
+                by_omf = _keeps_budget(fly_healthy_twin, sc, env)
         else:
             dmg = sc.seed in damaging_seeds
         for label, r in rows.items():

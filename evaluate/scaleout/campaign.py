@@ -79,7 +79,11 @@ COLUMNS = (
 COLUMN_NAMES = tuple(c[0] for c in COLUMNS)
 # a campaign keeps the columns its manifest was created with: one begun before a column was added
 # is resumed, read and summarised without it (its records say None there, the summary counts 0 / 0)
-EARLIER_COLUMN_SETS = (COLUMN_NAMES[:-1],)
+EARLIER_COLUMN_SETS = (
+    ("flight", "condition", "draw", "monitor", "seed", "kind", "lane", "onset_s", "frequency_hz", "amplitude",
+     "waveform", "flight_s", "budget_used", "passivated_1", "passivated_2", "detected", "detection_time_s",
+     "wrong_lane", "false_passivation", "early_passivation", "structure_spent", "damaging", "saveable"),
+)
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")  # a campaign name is a folder name
 MAX_CAMPAIGN_FLIGHTS = 100_000_000  # ~1e7 CPU-s of 4 s flights: a large cluster's week
 MANIFEST_KEYS = ("name", "spec_hash", "n_flights", "n_shards", "format", "columns")
@@ -429,7 +433,8 @@ def campaign_columns(man: Mapping) -> tuple:
     cols = tuple(man.get("columns") or COLUMN_NAMES)
     if cols != COLUMN_NAMES and cols not in EARLIER_COLUMN_SETS:
         raise ShardError(f"the campaign's columns {list(cols)} are not this version's {list(COLUMN_NAMES)} nor an "
-                         f"earlier one: rerun it with --rebuild, or read it with the version that wrote it")
+                         f"earlier one: rerun it with --rebuild (its shards are discarded and flown again), or "
+                         f"read it with the version that wrote it")
     return cols
 
 
@@ -640,6 +645,8 @@ def prepare(out_dir: str, spec: Mapping, rebuild: bool = False) -> dict:
     man = read_manifest(out_dir)
     shard_dir = os.path.join(out_dir, "shards")
     stale = man is not None and man.get("spec_hash") != h
+    if rebuild and man is not None and tuple(man.get("columns") or ()) != COLUMN_NAMES:
+        stale = True  # a rebuild also brings a campaign begun with other columns to this version's
     orphan = man is None and os.path.isdir(shard_dir) and any(SHARD_FILE.match(f) for f in os.listdir(shard_dir))
     if (stale or orphan) and not rebuild:
         what = (f"campaign {man.get('name')!r} with spec hash {man.get('spec_hash')}" if stale
