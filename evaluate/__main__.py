@@ -39,7 +39,7 @@ def build_parser():
     dm.add_argument("--force", action="store_true", help=FORCE_HELP)
     bm = sub.add_parser("benchmark", help="score monitors / policies on a fixed scenario suite")
     bm.add_argument("--suite", default="dev", help="smoke | dev | test | large | stress_dev | stress | sweep | wide_dev | wide | stress_b | wide_b | "
-                    "stress_c | wide_c | stress_d | wide_d | stress_e | stress_f | stress_g (evaluate.benchmark.suites.SUITES)")
+                    "stress_c | wide_c | stress_d | wide_d | stress_e | stress_f | stress_g | stress_h (evaluate.benchmark.suites.SUITES)")
     bm.add_argument("--monitors", default="all", help="all | name | module:Class, comma-separated (module:Class "
                     "imports that module: trusted code only)")
     bm.add_argument("--policy", metavar="FILE", help="a saved SB3 policy (.zip, with config.yml and vecnormalize.json "

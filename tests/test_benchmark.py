@@ -124,12 +124,12 @@ def _fingerprints(name: str) -> frozenset:
     ("stress_c", "stress", 1700, "b9a3b90c0243a2a8", 1060), ("wide_c", "wide", 750, "9f6a0dc4430ef8d9", 462),
     ("stress_d", "stress", 1700, "69a63e0e356c63cf", 1056), ("wide_d", "wide", 750, "08b0f7fe6cbb62c1", 469),
     ("stress_e", "stress", 2550, "440999cfdc2d9671", 1577), ("stress_f", "stress", 2550, "18632887b9bc9897", 1563),
-    ("stress_g", "stress", 2550, "e92086c08fd60451", 1567)])
+    ("stress_g", "stress", 2550, "e92086c08fd60451", 1567), ("stress_h", "stress", 2550, "61f71ec1d675986d", 1543)])
 def test_later_held_out_draws_are_fixed_and_fresh(name, base, n, suite_hash, healthy):
-    """stress_b / wide_b, stress_c / wide_c, stress_d / wide_d, stress_e, stress_f and stress_g: the stress and wide
+    """stress_b / wide_b, stress_c / wide_c, stress_d / wide_d, stress_e, stress_f, stress_g and stress_h: the stress and wide
     families again, seeds of their own, sharing no flight with any other suite (tests/test_learned.py:
     nor with the training mixtures); the refusal of a held-out suite as a tuning suite covers them.
-    stress_e, stress_f and stress_g are 1.5x each family's count: enough healthy flights (>= 1,277) for 0 passivations to
+    stress_e to stress_h are 1.5x each family's count: enough healthy flights (>= 1,277) for 0 passivations to
     bound the rate under 0.3 % (Wilson 95 %)."""
     from evaluate.benchmark.stress import family_counts, family_of
     from evaluate.benchmark.scoring import wilson_interval

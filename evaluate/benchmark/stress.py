@@ -122,14 +122,16 @@ def family_generator(family: str, **overrides) -> ScenarioGenerator:
 # stress_f is a sixth draw of the same size, added after stress_e had been flown, before the
 # six-network 18,000-update detector (policies/cnn_omf_six18k) was built or flew anything. stress_g is a
 # seventh draw of the same size, added after stress_f had been flown, before anything flew it: a second
-# fresh sample for the zero counts that stress_f alone bounds
+# fresh sample for the zero counts that stress_f alone bounds. stress_h is an eighth draw of the same size,
+# added after stress_g had been flown, before anything flew it: a third fresh sample for the zero counts
+# (false passivations, wrong lanes) and the damaging-by-its-OMF counts, planned in docs/learned_monitors.md
 FAMILY_SUITES: dict[str, tuple[dict, float]] = {"stress": (STRESS_FAMILIES, 1.0), "stress_dev": (STRESS_FAMILIES, 0.5),
                                                "wide": (WIDE_FAMILIES, 0.5), "wide_dev": (WIDE_FAMILIES, 0.25),
                                                "stress_b": (STRESS_FAMILIES, 1.0), "wide_b": (WIDE_FAMILIES, 0.5),
                                                "stress_c": (STRESS_FAMILIES, 1.0), "wide_c": (WIDE_FAMILIES, 0.5),
                                                "stress_d": (STRESS_FAMILIES, 1.0), "wide_d": (WIDE_FAMILIES, 0.5),
                                                "stress_e": (STRESS_FAMILIES, 1.5), "stress_f": (STRESS_FAMILIES, 1.5),
-                                               "stress_g": (STRESS_FAMILIES, 1.5)}
+                                               "stress_g": (STRESS_FAMILIES, 1.5), "stress_h": (STRESS_FAMILIES, 1.5)}
 
 
 def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]]:
@@ -144,7 +146,7 @@ def family_counts(name: str, scale: float | None = None) -> list[tuple[str, int]
 
 def family_scenarios(name: str, scale: float | None = None) -> list[Scenario]:
     """Every family's flights of the family suite ``name``, family after family, seeds named
-    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e, stress_f and stress_g 2,550, stress_dev 850, wide,
+    ``"{name}/{family}"`` (``family_counts``): stress, stress_b, stress_c and stress_d 1,700, stress_e, stress_f, stress_g and stress_h 2,550, stress_dev 850, wide,
     wide_b, wide_c and wide_d 750, wide_dev 375."""
     out = []
     for family, n in family_counts(name, scale):

@@ -10,7 +10,8 @@ from hydro_env.scenarios import Scenario, ScenarioGenerator
 from .stress import FAMILY_SUITES, family_scenarios
 
 SUITES = ("smoke", "dev", "test", "large", "stress_dev", "stress", "sweep", "wide_dev", "wide", "stress_b", "wide_b",
-          "stress_c", "wide_c", "stress_d", "wide_d", "stress_e", "stress_f", "stress_g")
+          "stress_c", "wide_c", "stress_d", "wide_d", "stress_e", "stress_f", "stress_g",
+          "stress_h")
 SMOKE_GENERATOR = dict(duration_s=4.0, segment_duration_range_s=(0.3, 1.5))
 MAX_SUITE_SCENARIOS = 1_000_000
 
@@ -22,7 +23,7 @@ def suite_scenarios(name: str, n: int | None = None) -> list[Scenario]:
     only), sweep (frequency x amplitude grid per OMF type), wide (the wide families past the stress
     design, 750 flights, held out; wide_dev: 375 others to tune on), stress_b / wide_b, stress_c / wide_c
     and stress_d / wide_d (second, third and fourth held-out draws of the stress and wide families,
-    1,700 / 750), stress_e, stress_f and stress_g (fifth, sixth and seventh draws of the stress families at 1.5x: 2,550 each). ``n`` (None: the suite's size) takes the first ``n`` of any suite but the sweep."""
+    1,700 / 750), stress_e, stress_f, stress_g and stress_h (fifth to eighth draws of the stress families at 1.5x: 2,550 each). ``n`` (None: the suite's size) takes the first ``n`` of any suite but the sweep."""
     if n is not None:
         if name == "sweep":
             raise ValueError("n (--n) applies to the smoke, dev, test, large, stress and wide suites; the sweep suite is "
