@@ -209,6 +209,27 @@ def test_a_campaign_begun_with_earlier_columns_resumes_with_them(tmp_path, refer
         C.read_records(p)
 
 
+def test_a_campaign_of_earlier_columns_flies_no_healthy_twin(monkeypatch, reference):
+    """A shard of a campaign without the ``damaging_by_omf`` column flies no healthy twin (it could not
+    record one): the same records as today's columns, that label None; today's columns fly one per
+    damaging OMF."""
+    sp = C.load_spec(spec())
+    old_cols = tuple(c for c in C.COLUMN_NAMES if c != "damaging_by_omf")
+    assert old_cols in C.EARLIER_COLUMN_SETS
+    calls = []
+    real = FL.fly_healthy_twin
+    monkeypatch.setattr(FL, "fly_healthy_twin", lambda sc, env=None: calls.append(sc.seed) or real(sc, env))
+    shards = range(C.n_shards(sp))
+    new = [r for k in shards for r in C.run_shard((sp, k))]
+    n_dmg = sum(1 for r in new if r["monitor"] == "keep" and r["damaging"])
+    assert n_dmg > 0 and len(calls) == n_dmg and new == reference[0]
+    calls.clear()
+    old = [r for k in shards for r in C.run_shard((sp, k, old_cols))]
+    assert calls == []
+    assert old == [{**r, "damaging_by_omf": None} for r in reference[0]]
+    assert any(r["saveable"] is not None for r in old)  # the onset oracle is still flown
+
+
 def test_run_suite_order_does_not_depend_on_jobs():
     sc = B.suite_scenarios("smoke", 3)
     a = FL.fly_suite(sc, ["force_fight"], jobs=1, progress=False)

@@ -114,7 +114,7 @@ def _keeps_budget(fly_reference, scenario: Scenario, env) -> bool | None:
 
 
 def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario], damaging_seeds=None,
-                  env: ElevatorOMFEnv | None = None, oracle: bool = True) -> list[dict]:
+                  env: ElevatorOMFEnv | None = None, oracle: bool = True, twins: bool = True) -> list[dict]:
     """Every monitor (label -> monitor) on every scenario: the outcome records, scenario by scenario,
     each scenario's in ``monitors`` order, with ``monitor`` (the label) and ``damaging``. ``damaging``
     comes from the ``"keep"`` monitor's flight when ``monitors`` has one (it must then be first),
@@ -125,7 +125,8 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
     and ``damaging_by_omf``: True when the twin keeps the budget (the OMF is what spends it), False
     when the twin spends it too; both None for a flight that is not a damaging OMF, when the
     damaging seeds come from elsewhere, with ``oracle`` False (no extra flights), and each None when
-    its own flight diverged."""
+    its own flight diverged. ``twins`` False flies the onset oracle without the twin (``damaging_by_omf``
+    None): for a caller that keeps no such column (a campaign begun before it)."""
     labels = list(monitors)
     if KEEP in monitors:
         if labels[0] != KEEP:
@@ -143,7 +144,7 @@ def fly_scenarios(monitors: Mapping[str, object], scenarios: Iterable[Scenario],
             dmg = rows[KEEP]["structure_spent"]
             if oracle and dmg and sc.omf is not None:
                 saveable = _keeps_budget(fly_onset_oracle, sc, env)
-                by_omf = _keeps_budget(fly_healthy_twin, sc, env)
+                by_omf = _keeps_budget(fly_healthy_twin, sc, env) if twins else None
         else:
             dmg = sc.seed in damaging_seeds
         for label, r in rows.items():

@@ -408,8 +408,11 @@ def n_shards(spec: Mapping) -> int:
 
 def run_shard(args) -> list[dict]:
     """Worker: fly shard ``k`` of ``spec``: its records, flight by flight, monitors in spec order
-    (the keep reference first), through evaluate.benchmark.flights.fly_scenarios."""
-    spec, k = args
+    (the keep reference first), through evaluate.benchmark.flights.fly_scenarios. ``columns`` (the
+    campaign's, ``campaign_columns``; default this version's): the healthy twins are flown only for a
+    campaign that records ``damaging_by_omf``."""
+    spec, k, *rest = args
+    columns = tuple(rest[0]) if rest else COLUMN_NAMES
     lay = _Layout(spec)
     env = ElevatorOMFEnv()
     mons = {m["label"]: build_monitor(m) for m in spec["monitors"]}
@@ -417,7 +420,7 @@ def run_shard(args) -> list[dict]:
     lo, hi = k * spec["shard_size"], min((k + 1) * spec["shard_size"], spec["n_flights"])
     for i in range(lo, hi):
         sc, cond, draw = lay.scenario(i)
-        for r in fly_scenarios(mons, [sc], env=env):  # one shared flight until a monitor acts
+        for r in fly_scenarios(mons, [sc], env=env, twins="damaging_by_omf" in columns):  # one shared flight until a monitor acts
             r.update(flight=i, condition=cond, draw=draw, waveform=None if sc.omf is None else sc.omf.waveform)
             out.append({c: r[c] for c in COLUMN_NAMES})
     return out
@@ -718,7 +721,7 @@ def run_campaign(spec, out_dir: str, backend: str | None = None, jobs: int | Non
         with get_backend(backend, jobs, address, **kw) as be:
             workers = be.workers
             t0 = time.perf_counter()  # flights/s from here: Ray's start-up is reported apart
-            for j, (i, recs) in enumerate(be.imap(run_shard, [(spec, k) for k in todo])):
+            for j, (i, recs) in enumerate(be.imap(run_shard, [(spec, k, columns) for k in todo])):
                 k = todo[i]
                 write_records(_shard_path(out_dir, k, spec["format"]), recs, spec["format"], columns)
                 computed.append(k)
