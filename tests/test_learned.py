@@ -801,11 +801,12 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     # fusion, cnn_omf_valve and cnn_omf_ens, test, large, sweep and stress_e with fusion; cnn_omf_quad: test,
     # large, sweep, stress_d and wide_d with fusion, stress_e alone; cnn_omf_six18k: stress_f with fusion,
     # cnn_omf_six and cnn_omf_quad, test, large and sweep with fusion, wide_d and stress_d alone; stress_g:
-    # fusion, cnn_omf_quad and cnn_omf_six18k in one run, in both detectors' eval.json
-    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2 + 2 * 3
+    # fusion, cnn_omf_quad and cnn_omf_six18k in one run, in both detectors' eval.json; stress_h: the same
+    assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2 + 2 * 3 + 2 * 3
     # flown again with the healthy twins: stress_g's three rows in both cards, stress_f's and wide_d's
-    # cnn_omf_six18k row, stress_e's and wide_d's cnn_omf_quad rows and wide_d's fusion row in that card
-    assert by_omf == 2 * 3 + 1 + 1 + 1 + 2
+    # cnn_omf_six18k row, stress_e's and wide_d's cnn_omf_quad rows and wide_d's fusion row in that card;
+    # stress_h's three rows in both cards, flown with them
+    assert by_omf == 2 * 3 + 1 + 1 + 1 + 2 + 2 * 3
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():
