@@ -1,5 +1,5 @@
 """Command line: ``python -m evaluate COMMAND ...`` (validate, benchmark, campaign, tune, bench, dataset,
-calibrate, convergence, damage-map, observability).
+calibrate, convergence, damage-map, observability, targets).
 
 ``python -m evaluate`` alone is the main job: the validation report and the ``dev`` benchmark of
 all built-in monitors, written to a report folder (``report/``; ``--out DIR`` to change it).
@@ -120,6 +120,13 @@ def build_parser():
                     "the time the budget is spent, else the flight's end)")
     la.add_argument("--json", metavar="FILE")
     la.add_argument("--force", action="store_true", help=FORCE_HELP)
+    tg = sub.add_parser("targets", help="a learned detector's recorded evaluations (its eval.json) against the "
+                        "learned-monitor targets, per suite and pooled over its fresh stress draws (nothing flown)")
+    tg.add_argument("detector", metavar="DETECTOR", help="a learned detector folder, e.g. policies/cnn_omf_six18k")
+    tg.add_argument("--records", metavar="DIR", default=None, help="the folder whose */eval.json hold the rows "
+                    "(default: the detector's parent, policies/)")
+    tg.add_argument("--json", metavar="FILE")
+    tg.add_argument("--force", action="store_true", help=FORCE_HELP)
     b = sub.add_parser("bench", help="speed of the numba plant")
     b.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     b.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per measurement")
@@ -252,6 +259,9 @@ def _run(args):
         from .model.omf_observability import main as lamain
         return lamain(args.suite, _numbers("--seeds", args.seeds, int), _numbers("--frequencies", args.frequencies, float),
                       args.window_s, args.json, args.force)
+    if args.command == "targets":
+        from .benchmark.targets import main as tmain
+        return tmain(args.detector, args.records, args.json, args.force)
     if args.command == "bench":
         from .speed import main as bmain
         return bmain(args.json, args.seconds, args.force)

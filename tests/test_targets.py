@@ -1,0 +1,117 @@
+"""``python -m evaluate targets``: the learned-monitor targets read off the recorded rows, per suite and pooled."""
+import json
+import os
+import shutil
+
+import pytest
+
+from evaluate.__main__ import main as evaluate_main
+from evaluate.benchmark import targets as T
+
+POLICIES = os.path.join(os.path.dirname(__file__), "..", "policies")
+
+
+def _row(**kw):
+    row = {"monitor": "policy:policies/det", "n_flights": 2000, "damaging_detected": 10, "damaging_total": 10,
+           "saveable_damaging_detected": 10, "saveable_damaging_total": 10, "omf_detected": 40, "omf_total": 50,
+           "false_passivations": 0, "healthy_flights": 1563, "early_passivations": 0, "wrong_lane": 0,
+           "small_liquid_isolated": 9, "small_liquid_total": 10, "liquid_min_detected_ma": 0.3,
+           "latency_periods_median": 1.0, "score": 0.95}
+    row.update(kw)
+    return row
+
+
+def _ok(suite, row, fusion_score=0.9, judged=None):
+    res = T.suite_targets(suite, row, {"score": fusion_score}, judged)
+    return {k: v["ok"] for k, v in res.items()}
+
+
+def test_each_target_is_judged_at_its_threshold():
+    assert all(v is not False for v in _ok("stress_h", _row()).values())  # every threshold met at its edge
+    # false passivations on a stress draw: none, >= 1,000 healthy flights, upper bound < 0.3 %
+    assert _ok("stress_h", _row(false_passivations=1, healthy_flights=1567))["false_passivations"] is False
+    assert _ok("stress_h", _row(healthy_flights=999))["false_passivations"] is False
+    assert _ok("stress_h", _row(healthy_flights=1056))["false_passivations"] is False  # 0/1056: bound 0.36 %
+    assert _ok("stress_h", _row(healthy_flights=1300))["false_passivations"] is True  # 0/1300: bound 0.29 %
+    assert _ok("test", _row(healthy_flights=116))["false_passivations"] is True  # test: none, whatever the count
+    assert _ok("test", _row(false_passivations=1, healthy_flights=116))["false_passivations"] is False
+    assert _ok("stress_h", _row(wrong_lane=1))["wrong_lane"] is False
+    assert _ok("stress_h", _row(damaging_detected=9))["every_damaging"] is False
+    assert _ok("stress_h", _row(latency_periods_median=1.01))["latency"] is False
+    assert _ok("stress_h", _row(small_liquid_isolated=8))["small_liquid"] is False
+    assert _ok("sweep", _row(liquid_min_detected_ma=0.31))["sweep_liquid"] is False
+    assert _ok("stress_h", _row(), fusion_score=0.95)["score"] is False  # strictly above fusion's
+    assert _ok("stress_h", _row(), fusion_score=0.95, judged=())["score"] is None  # not judged: no verdict
+
+
+def test_the_issue_scope_decides_which_suite_is_judged_on_what():
+    assert set(T.judged_targets("stress_h", fresh=True)) == set(T.TARGETS) - {"sweep_liquid", "training_time"}
+    assert T.judged_targets("test", fresh=False) == T.judged_targets("large", fresh=False) \
+        == T.judged_targets("stress_h", fresh=True)
+    assert T.judged_targets("sweep", fresh=False) == ("sweep_liquid", "score")
+    assert T.judged_targets("stress_d", fresh=False) == ()  # a stress draw that is not fresh: shown
+    assert T.judged_targets("wide_d", fresh=True) == ()  # past the stress design
+    assert T.judged_targets("stress_dev", fresh=True) == ()  # a tuning suite
+
+
+def test_the_shipped_detectors_pooled_rates_are_the_docs():
+    """The numbers of docs/learned_monitors.md's summary come from the recorded rows by this command."""
+    six = T.targets_report(os.path.join(POLICIES, "cnn_omf_six18k"))
+    p = six["pooled_fresh"]
+    assert (p["false_passivations"]["k"], p["false_passivations"]["n"]) == (1, 4673)
+    assert (p["wrong_lane"]["k"], p["wrong_lane"]["n"]) == (0, 2977)
+    assert (p["damaging_by_omf"]["k"], p["damaging_by_omf"]["n"]) == (1221, 1221)
+    assert p["false_passivations"]["ci95"][1] < 0.003
+    assert six["overall"] == {"wrong_lane": True, "false_passivations": False, "every_damaging": False,
+                              "latency": True, "small_liquid": True, "sweep_liquid": True, "score": True,
+                              "training_time": True}
+    bad = {e["suite"]: [k for k, v in e["targets"].items() if v["ok"] is False] for e in six["suites"]}
+    assert bad["stress_g"] == ["false_passivations", "every_damaging"] and bad["stress_f"] == ["every_damaging"]
+    assert bad["stress_d"] == [] and bad["test"] == bad["large"] == bad["sweep"] == []
+    quad = T.targets_report(os.path.join(POLICIES, "cnn_omf_quad"))
+    q = quad["pooled_fresh"]
+    assert (q["false_passivations"]["k"], q["false_passivations"]["n"]) == (6, 7306)
+    assert (q["damaging_by_omf"]["k"], q["damaging_by_omf"]["n"]) == (1603, 1603)  # stress_d flew without twins
+    assert [e["suite"] for e in quad["suites"] if e["fresh"]] == ["stress_d", "stress_e", "stress_f", "stress_g",
+                                                                 "stress_h"]
+    text = T.format_report(six)
+    assert "1/4673" in text and "NOT MET" in text and "stress_g*" in text
+
+
+def _copy_cards(tmp_path, names=("cnn_omf_six18k", "cnn_omf_quad", "cnn_omf_six")):
+    for n in names:
+        shutil.copytree(os.path.join(POLICIES, n), tmp_path / n)
+    return tmp_path
+
+
+def test_rows_that_disagree_between_cards_are_refused(tmp_path):
+    root = _copy_cards(tmp_path)
+    path = root / "cnn_omf_quad" / "eval.json"
+    ev = json.loads(path.read_text())
+    row = next(r for r in ev["suites"]["stress_h"]["results"] if r["monitor"] == "policy:policies/cnn_omf_six18k")
+    row["score"] *= 1 + 1e-12  # a rate within the runs' rounding: the same row
+    path.write_text(json.dumps(ev))
+    assert T.targets_report(str(root / "cnn_omf_six18k"))["pooled_fresh"]["false_passivations"]["n"] == 4673
+    row["false_passivations"] += 1  # a count that differs: one of the two records is wrong
+    path.write_text(json.dumps(ev))
+    with pytest.raises(ValueError, match="disagree on policy:policies/cnn_omf_six18k's row of stress_h"):
+        T.targets_report(str(root / "cnn_omf_six18k"))
+
+
+def test_bad_input_is_named(tmp_path, capsys):
+    with pytest.raises(ValueError, match="DETECTOR .* no detector.json"):
+        T.targets_report(str(tmp_path))
+    root = _copy_cards(tmp_path)
+    path = root / "cnn_omf_six18k" / "eval.json"
+    ev = json.loads(path.read_text())
+    for bad, msg in ((None, "'fresh_stress_draws' must list"), (["stress_z"], r"fresh_stress_draws \['stress_z'\] have no row")):
+        path.write_text(json.dumps({**ev, "fresh_stress_draws": bad}))
+        with pytest.raises(ValueError, match=msg):
+            T.targets_report(str(root / "cnn_omf_six18k"))
+    # the command line: one line naming the problem, status 2; an existing --json refused before anything is read
+    out = tmp_path / "t.json"
+    out.write_text("keep")
+    assert evaluate_main(["targets", os.path.join(POLICIES, "cnn_omf_six18k"), "--json", str(out)]) == 2
+    assert out.read_text() == "keep" and "--json" in capsys.readouterr().err
+    assert evaluate_main(["targets", os.path.join(POLICIES, "cnn_omf_six18k"), "--json", str(out), "--force"]) == 0
+    assert json.loads(out.read_text())["pooled_fresh"]["false_passivations"]["k"] == 1
