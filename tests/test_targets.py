@@ -27,7 +27,8 @@ def _ok(suite, row, fusion_score=0.9, judged=None):
 
 
 def test_each_target_is_judged_at_its_threshold():
-    assert all(v is not False for v in _ok("stress_h", _row()).values())  # every threshold met at its edge
+    assert all(_ok("stress_h", _row()).values())  # every threshold met at its edge (True, not None)
+    assert _ok("stress_h", _row())["sweep_liquid"] is True and _ok("stress_h", _row(), judged=())["latency"] is None
     # false passivations on a stress draw: none, >= 1,000 healthy flights, upper bound < 0.3 %
     assert _ok("stress_h", _row(false_passivations=1, healthy_flights=1567))["false_passivations"] is False
     assert _ok("stress_h", _row(healthy_flights=999))["false_passivations"] is False
@@ -44,14 +45,27 @@ def test_each_target_is_judged_at_its_threshold():
     assert _ok("stress_h", _row(), fusion_score=0.95, judged=())["score"] is None  # not judged: no verdict
 
 
+def test_a_judged_target_a_row_cannot_show_is_not_called_met():
+    """A row of an older benchmark without a field: no verdict on that suite, and no "met" overall."""
+    old = {k: v for k, v in _row().items() if k not in ("latency_periods_median", "wrong_lane")}
+    res = T.suite_targets("stress_h", old, {"score": 0.9})
+    assert res["latency"]["ok"] is None and res["latency"].get("missing")
+    assert res["wrong_lane"]["ok"] is None and res["wrong_lane"].get("missing")
+    assert res["every_damaging"]["ok"] is True
+    nothing = T.suite_targets("stress_h", _row(small_liquid_total=0, small_liquid_isolated=0), None)
+    assert nothing["small_liquid"]["ok"] is None and not nothing["small_liquid"].get("missing")  # no such flight
+    assert nothing["score"]["ok"] is None and nothing["score"].get("missing")  # no fusion row to compare
+
+
 def test_the_issue_scope_decides_which_suite_is_judged_on_what():
-    assert set(T.judged_targets("stress_h", fresh=True)) == set(T.TARGETS) - {"sweep_liquid", "training_time"}
+    flight = set(T.TARGETS) - {"sweep_liquid", "training_time"}
+    assert set(T.judged_targets("stress_h", fresh=True)) == flight
     assert T.judged_targets("test", fresh=False) == T.judged_targets("large", fresh=False) \
         == T.judged_targets("stress_h", fresh=True)
     assert T.judged_targets("sweep", fresh=False) == ("sweep_liquid", "score")
-    assert T.judged_targets("stress_d", fresh=False) == ()  # a stress draw that is not fresh: shown
-    assert T.judged_targets("wide_d", fresh=True) == ()  # past the stress design
-    assert T.judged_targets("stress_dev", fresh=True) == ()  # a tuning suite
+    assert T.judged_targets("stress_d", fresh=False) == ("score",)  # a stress draw that is not fresh: the score only
+    assert T.judged_targets("wide_d", fresh=True) == ("score",)  # past the stress design
+    assert T.judged_targets("stress_dev", fresh=True, has_fusion=False) == ()  # a tuning suite, no fusion row
 
 
 def test_the_shipped_detectors_pooled_rates_are_the_docs():
@@ -104,10 +118,24 @@ def test_bad_input_is_named(tmp_path, capsys):
     root = _copy_cards(tmp_path)
     path = root / "cnn_omf_six18k" / "eval.json"
     ev = json.loads(path.read_text())
-    for bad, msg in ((None, "'fresh_stress_draws' must list"), (["stress_z"], r"fresh_stress_draws \['stress_z'\] have no row")):
+    for bad, msg in ((None, "'fresh_stress_draws' must list"), ([], "at least one"),
+                     (["stress_f", "wide_d"], "held-out stress suites"), (["stress_f", "stress_f"], "once each"),
+                     (["stress_z"], r"fresh_stress_draws \['stress_z'\] have no row")):
         path.write_text(json.dumps({**ev, "fresh_stress_draws": bad}))
         with pytest.raises(ValueError, match=msg):
             T.targets_report(str(root / "cnn_omf_six18k"))
+    # a fresh draw flown under two suite hashes would be pooled twice; a suite the targets need, missing
+    path.write_text(json.dumps(ev))
+    quad = root / "cnn_omf_quad" / "eval.json"
+    qev = json.loads(quad.read_text())
+    qev["suites"]["stress_g"] = {**qev["suites"]["stress_g"], "suite_hash": "0" * 16}
+    quad.write_text(json.dumps(qev))
+    with pytest.raises(ValueError, match=r"rows of \['stress_g'\] under more than one suite hash"):
+        T.targets_report(str(root / "cnn_omf_six18k"))
+    shutil.copy(os.path.join(POLICIES, "cnn_omf_quad", "eval.json"), quad)
+    path.write_text(json.dumps({**ev, "suites": {k: v for k, v in ev["suites"].items() if k != "sweep"}}))
+    with pytest.raises(ValueError, match=r"no row of cnn_omf_six18k on \['sweep'\]"):
+        T.targets_report(str(root / "cnn_omf_six18k"))
     # the command line: one line naming the problem, status 2; an existing --json refused before anything is read
     out = tmp_path / "t.json"
     out.write_text("keep")

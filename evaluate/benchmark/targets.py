@@ -21,17 +21,23 @@ liquid current and the score. Rows of other suites (stress draws that are not fr
 stress design, ``wide*``) are shown and not judged.
 
 The targets (TARGETS; the issue's text):
-- ``wrong_lane``: no wrong-lane isolation on any suite;
-- ``false_passivations``: none on a stress draw of at least 1,000 healthy flights whose Wilson 95 %
-  upper bound is under 0.3 %, and none on ``test`` and ``large``;
+- ``wrong_lane``: no wrong-lane isolation;
+- ``false_passivations``: none on a fresh stress draw of at least 1,000 healthy flights whose Wilson
+  95 % interval (two-sided, as every interval of the benchmark) ends under 0.3 %, and none on ``test``
+  and ``large``. The two-sided bound is the stricter reading: with no false passivation it needs
+  1,280 healthy flights, where a one-sided 95 % bound (3/n) needs 1,000;
 - ``every_damaging``: every damaging OMF passivated on the right lane before its budget is spent
   (the saveable, damaging-by-its-OMF and both counts beside it, for reading, not for the verdict);
 - ``latency``: median latency at most 1 OMF period;
 - ``small_liquid``: at least 90 % of the liquid electrical OMFs of 0.5-2 mA isolated;
 - ``sweep_liquid``: the smallest liquid current detected on ``sweep`` at most 0.3 mA;
-- ``score``: strictly above fusion's on the same suite;
+- ``score``: strictly above fusion's on the same suite, on every suite with a fusion row;
 - ``training_time``: the card's recipe timed from scratch (``reproduce.wall_time_s.total``) in at
   most 60 min.
+
+A verdict is "met" when the target holds on every suite it is judged on, "NOT MET" when it fails on
+one, and "n/a" when a suite it is judged on lacks a field it needs (a row of an older benchmark) and
+it fails on none.
 """
 from __future__ import annotations
 
@@ -39,6 +45,7 @@ import glob
 import json
 import math
 import os
+import textwrap
 
 from .scoring import wilson_interval
 
@@ -133,15 +140,20 @@ def _rate(k: int, n: int) -> dict:
     return {"k": int(k), "n": int(n), "ci95": wilson_interval(int(k), int(n))}
 
 
-SWEEP_TARGETS = ("sweep_liquid", "score")
+REQUIRED_SUITES = ("test", "large", "sweep")
 
 
-def judged_targets(suite: str, fresh: bool) -> tuple[str, ...]:
-    """The targets judged on ``suite`` (see the module's docstring); () for a suite shown only."""
-    flight_targets = tuple(t for t in TARGETS if t not in ("sweep_liquid", "training_time"))
+def judged_targets(suite: str, fresh: bool, has_fusion: bool = True) -> tuple[str, ...]:
+    """The targets judged on ``suite`` (see the module's docstring): every flight target on ``test``,
+    ``large`` and the fresh stress draws, the smallest liquid on ``sweep``, the score wherever
+    fusion's row is there to compare; () for a suite shown only."""
+    flight_targets = tuple(t for t in TARGETS if t not in ("sweep_liquid", "training_time", "score"))
+    judged = ()
     if suite in ZERO_FP_SUITES or (fresh and is_stress(suite)):
-        return flight_targets
-    return SWEEP_TARGETS if suite == "sweep" else ()
+        judged = flight_targets
+    elif suite == "sweep":
+        judged = ("sweep_liquid",)
+    return judged + (("score",) if has_fusion else ())
 
 
 def is_stress(suite: str) -> bool:
@@ -151,39 +163,45 @@ def is_stress(suite: str) -> bool:
 
 def suite_targets(suite: str, row: dict, fusion: dict | None, judged=None) -> dict:
     """The targets of one suite's row: {target: {"ok": True | False | None, "value": ...}}; ``ok`` None
-    where the target is not judged on that suite (``judged``: the names judged, default all) or a field
-    it needs is not in the row."""
-    stress = is_stress(suite)
-    fp, healthy = row["false_passivations"], row["healthy_flights"]
+    where the target is not judged on that suite (``judged``: the names judged, default all), and for a
+    judged target whose field is not in the row (then ``"missing": True``)."""
     judged = TARGETS if judged is None else judged
     res = {}
 
-    def put(name, ok, value):
-        res[name] = {"ok": ok if name in judged else None, "value": value}
+    def count(k, n):
+        return _rate(row[k], row[n]) if k in row and n in row else None
 
-    put("wrong_lane", row["wrong_lane"] == 0, _rate(row["wrong_lane"], row["omf_total"]))
-    fp_rate = _rate(fp, healthy)
-    if stress:
-        put("false_passivations", fp == 0 and healthy >= STRESS_MIN_HEALTHY
-            and fp_rate["ci95"][1] < STRESS_FP_UPPER_BOUND, fp_rate)
-    else:
-        put("false_passivations", (fp == 0) if suite in ZERO_FP_SUITES else None, fp_rate)
-    counts = {"damaging": _rate(row["damaging_detected"], row["damaging_total"]),
-              "saveable": _rate(row["saveable_damaging_detected"], row["saveable_damaging_total"])}
-    for part, f in (("damaging_by_omf", "damaging_by_omf"), ("saveable_by_omf", "saveable_by_omf")):
-        if f + "_total" in row:
-            counts[part] = _rate(row[f + "_detected"], row[f + "_total"])
-    put("every_damaging", row["damaging_detected"] == row["damaging_total"] if row["damaging_total"] else None, counts)
+    def put(name, ok, value, needs=True):
+        res[name] = {"ok": ok if name in judged and needs else None, "value": value}
+        if name in judged and not needs:
+            res[name]["missing"] = True
+
+    wl = count("wrong_lane", "omf_total")
+    put("wrong_lane", wl is not None and wl["k"] == 0, wl, wl is not None)
+    fp = count("false_passivations", "healthy_flights")
+    fp_ok = None
+    if fp is not None:
+        fp_ok = fp["k"] == 0 and (not is_stress(suite) or (fp["n"] >= STRESS_MIN_HEALTHY
+                                                            and fp["ci95"][1] < STRESS_FP_UPPER_BOUND))
+    put("false_passivations", fp_ok, fp, fp is not None)
+    counts = {part: count(f"{f}_detected", f"{f}_total") for part, f in
+              (("damaging", "damaging"), ("saveable", "saveable_damaging"), ("damaging_by_omf", "damaging_by_omf"),
+               ("saveable_by_omf", "saveable_by_omf"))}
+    dmg = counts["damaging"]
+    put("every_damaging", dmg is not None and dmg["k"] == dmg["n"], counts, dmg is not None)
     lat = row.get("latency_periods_median")
-    lat_ok = None if lat is None or not math.isfinite(lat) else lat <= LATENCY_MAX_PERIODS
-    put("latency", lat_ok, lat)
-    sl_k, sl_n = row.get("small_liquid_isolated", 0), row.get("small_liquid_total", 0)
-    put("small_liquid", sl_k >= SMALL_LIQUID_MIN_SHARE * sl_n if sl_n else None, _rate(sl_k, sl_n))
-    if suite == "sweep":
-        ma = row.get("liquid_min_detected_ma")
-        put("sweep_liquid", None if ma is None or not math.isfinite(ma) else ma <= SWEEP_LIQUID_MAX_MA + 1e-9, ma)
-    put("score", None if fusion is None else row["score"] > fusion["score"],
-        {"score": row["score"], "fusion": None if fusion is None else fusion["score"]})
+    has_lat = isinstance(lat, (int, float)) and math.isfinite(lat)
+    put("latency", has_lat and lat <= LATENCY_MAX_PERIODS, lat if has_lat else None, has_lat)
+    sl = count("small_liquid_isolated", "small_liquid_total")
+    put("small_liquid", sl is not None and sl["k"] >= SMALL_LIQUID_MIN_SHARE * sl["n"], sl, sl is not None)
+    if sl is not None and sl["n"] == 0:  # no such flight on the suite: nothing to judge, nothing missing
+        res["small_liquid"]["ok"] = None
+    ma = row.get("liquid_min_detected_ma")
+    has_ma = isinstance(ma, (int, float)) and math.isfinite(ma)
+    put("sweep_liquid", has_ma and ma <= SWEEP_LIQUID_MAX_MA + 1e-9, ma if has_ma else None, has_ma)
+    sc, fs = row.get("score"), None if fusion is None else fusion.get("score")
+    has_sc = isinstance(sc, (int, float)) and isinstance(fs, (int, float))
+    put("score", has_sc and sc > fs, {"score": sc, "fusion": fs}, has_sc)
     return res
 
 
@@ -202,48 +220,62 @@ def targets_report(detector: str, records_dir: str | None = None) -> dict:
     records_dir = records_dir or os.path.dirname(os.path.abspath(os.path.normpath(detector)))
     rows = recorded_rows(records_dir)
     fresh = own.get("fresh_stress_draws")
-    if not isinstance(fresh, list) or not all(isinstance(s, str) for s in fresh):
-        raise ValueError(f"{eval_path}: 'fresh_stress_draws' must list the stress suites no choice of "
-                         f"{name} was made after, got {fresh!r}")
-    suites, pooled = [], {"false_passivations": [0, 0], "wrong_lane": [0, 0], "damaging_by_omf": [0, 0],
-                          "damaging": [0, 0], "saveable": [0, 0]}
+    if (not isinstance(fresh, list) or not fresh or not all(isinstance(x, str) and is_stress(x) for x in fresh)
+            or len(set(fresh)) != len(fresh)):
+        raise ValueError(f"{eval_path}: 'fresh_stress_draws' must list, once each, the held-out stress suites "
+                         f"no choice of {name} was made after (at least one), got {fresh!r}")
+    suites = []
     for (suite, h), by_monitor in rows.items():
         mon = _detector_monitor(name, by_monitor)
         if mon is None:
             continue
-        row = by_monitor[mon]
-        judged = judged_targets(suite, suite in fresh)
-        entry = {"suite": suite, "suite_hash": h, "monitor": mon, "fresh": suite in fresh, "judged": list(judged),
-                 "targets": suite_targets(suite, row, by_monitor.get("fusion"), judged)}
-        suites.append(entry)
-        if suite in fresh:
-            for part, (k, n) in (("false_passivations", ("false_passivations", "healthy_flights")),
-                                 ("wrong_lane", ("wrong_lane", "omf_total")),
-                                 ("damaging", ("damaging_detected", "damaging_total")),
-                                 ("saveable", ("saveable_damaging_detected", "saveable_damaging_total")),
-                                 ("damaging_by_omf", ("damaging_by_omf_detected", "damaging_by_omf_total"))):
-                if n in row:
-                    pooled[part][0] += row[k]
-                    pooled[part][1] += row[n]
-    missing = sorted(set(fresh) - {e["suite"] for e in suites})
+        row, fusion = by_monitor[mon], by_monitor.get("fusion")
+        judged = judged_targets(suite, suite in fresh, fusion is not None)
+        suites.append({"suite": suite, "suite_hash": h, "monitor": mon, "fresh": suite in fresh,
+                       "judged": list(judged), "early_passivations": row.get("early_passivations"), "row": row,
+                       "targets": suite_targets(suite, row, fusion, judged)})
+    names = [e["suite"] for e in suites]
+    twice = sorted({x for x in names if names.count(x) > 1 and x in set(fresh) | set(REQUIRED_SUITES)})
+    if twice:
+        raise ValueError(f"{records_dir}: {name} has rows of {twice} under more than one suite hash (the suite "
+                         f"changed between runs); fly it again on the suite as it is")
+    missing = sorted(set(fresh) - set(names))
     if missing:
         raise ValueError(f"{eval_path}: fresh_stress_draws {missing} have no row of {name} in {records_dir}")
+    missing = [x for x in REQUIRED_SUITES if x not in names]
+    if missing:
+        raise ValueError(f"{records_dir}: no row of {name} on {missing}: the targets are measured on "
+                         f"{list(REQUIRED_SUITES)} and its fresh stress draws")
+    pooled = {}
+    for part, (k, n) in (("false_passivations", ("false_passivations", "healthy_flights")),
+                         ("wrong_lane", ("wrong_lane", "omf_total")),
+                         ("early_passivations", ("early_passivations", "omf_total")),
+                         ("damaging", ("damaging_detected", "damaging_total")),
+                         ("saveable", ("saveable_damaging_detected", "saveable_damaging_total")),
+                         ("damaging_by_omf", ("damaging_by_omf_detected", "damaging_by_omf_total")),
+                         ("saveable_by_omf", ("saveable_by_omf_detected", "saveable_by_omf_total"))):
+        over = [e for e in suites if e["fresh"] and k in e["row"] and n in e["row"]]
+        pooled[part] = {**_rate(sum(e["row"][k] for e in over), sum(e["row"][n] for e in over)),
+                        "draws": sorted(e["suite"] for e in over)}
+    for e in suites:
+        del e["row"]
     order = {"test": 0, "large": 1, "sweep": 2}
     suites.sort(key=lambda e: (not e["fresh"], order.get(e["suite"], 3), e["suite"]))
     t = ((card.get("reproduce") or {}).get("wall_time_s") or {}).get("total")
     training = {"ok": None if t is None else t <= TRAINING_MAX_S, "value": t}
-    overall = {}
+    overall, judged_on = {"training_time": training["ok"]}, {"training_time": ["the card"]}
     for target in TARGETS:
         if target == "training_time":
-            overall[target] = training["ok"]
             continue
-        oks = [e["targets"][target]["ok"] for e in suites if target in e["targets"]]
-        oks = [o for o in oks if o is not None]
-        overall[target] = None if not oks else all(oks)
+        on = [e for e in suites if target in e["judged"]]
+        oks = [e["targets"][target]["ok"] for e in on]
+        lacking = any(e["targets"][target].get("missing") for e in on)
+        overall[target] = False if False in oks else (None if lacking or True not in oks else True)
+        judged_on[target] = [e["suite"] for e in on]
     shown = os.path.relpath(records_dir)
     return {"detector": name, "records": shown if not shown.startswith("..") else os.path.abspath(records_dir), "fresh_stress_draws": list(fresh),
-            "suites": suites, "pooled_fresh": {k: _rate(*v) for k, v in pooled.items()},
-            "training_time_s": training, "overall": overall, "targets": TARGETS}
+            "suites": suites, "pooled_fresh": pooled, "training_time_s": training, "overall": overall,
+            "judged_on": judged_on, "targets": TARGETS}
 
 
 def _pct(rate: dict) -> str:
@@ -253,39 +285,59 @@ def _pct(rate: dict) -> str:
     return f"{rate['k']}/{rate['n']} [{100 * lo:.3f} %, {100 * hi:.3f} %]"
 
 
+LEGEND = ("score: the S-N score (fusion's on the same flights); damaging: damaging OMFs caught (the failed lane "
+          "passivated before the budget is spent) / damaging; saveable: of them, those the onset oracle saves; "
+          "by OMF: those whose healthy twin keeps the budget; false: false passivations / healthy flights; "
+          "wrong: wrong-lane isolations; early: passivations before the onset; latency: median, OMF periods; "
+          "liquid: liquid currents of 0.5-2 mA isolated; min mA: the smallest liquid current detected (sweep)")
+
+
 def format_report(rep: dict) -> str:
-    """The report as text: one line a suite, the pooled rates, each target's verdict."""
+    """The report as text: one line a suite, the pooled rates, each target's verdict and where it was judged."""
+    def frac(r):
+        return "-" if not r or r["n"] == 0 else f"{r['k']}/{r['n']}"
+
     lines = [f"{rep['detector']}: recorded rows in {rep['records']}; fresh stress draws: "
              f"{', '.join(rep['fresh_stress_draws'])} (* below)",
              f"{'suite':<10} {'score (fusion)':>15} {'damaging':>9} {'saveable':>9} {'by OMF':>9} {'false':>10} "
-             f"{'wrong':>6} {'latency':>8} {'liquid':>8} {'min mA':>7}  targets not met"]
+             f"{'wrong':>6} {'early':>6} {'latency':>8} {'liquid':>8} {'min mA':>7}  targets not met"]
     for e in rep["suites"]:
         t = e["targets"]
         d = t["every_damaging"]["value"]
-        frac = (lambda r: f"{r['k']}/{r['n']}" if r else "-")
         sc = t["score"]["value"]
         fus = "-" if sc["fusion"] is None else f"{sc['fusion']:.3f}"
-        lat = t["latency"]["value"]
-        ma = t.get("sweep_liquid", {}).get("value")
+        lat, ma = t["latency"]["value"], t["sweep_liquid"]["value"] if e["suite"] == "sweep" else None
+        early = e.get("early_passivations")
         bad = [k for k, v in t.items() if v["ok"] is False]
-        note = "shown, not judged" if not e["judged"] else (", ".join(bad) or "none")
-        lines.append(f"{e['suite'] + ('*' if e['fresh'] else ''):<10} {sc['score']:>6.3f} ({fus:>6}) "
-                     f"{frac(d['damaging']):>9} {frac(d['saveable']):>9} {frac(d.get('damaging_by_omf')):>9} "
-                     f"{frac(t['false_passivations']['value']):>10} {t['wrong_lane']['value']['k']:>6} "
-                     f"{'-' if lat is None else f'{lat:.2f}':>8} {frac(t['small_liquid']['value']):>8} "
-                     f"{'-' if ma is None else f'{ma:.2f}':>7}  {note}")
+        note = ", ".join(bad) or "none"
+        if e["judged"] == ["score"]:
+            note = "only the score judged" + (f": {note}" if bad else "")
+        wl = t["wrong_lane"]["value"]
+        lines.append(f"{e['suite'] + ('*' if e['fresh'] else ''):<10} "
+                     f"{'-' if sc['score'] is None else format(sc['score'], '.3f'):>6} ({fus:>6}) "
+                     f"{frac(d['damaging']):>9} {frac(d['saveable']):>9} {frac(d['damaging_by_omf']):>9} "
+                     f"{frac(t['false_passivations']['value']):>10} {'-' if wl is None else wl['k']:>6} "
+                     f"{'-' if early is None else early:>6} {'-' if lat is None else f'{lat:.2f}':>8} "
+                     f"{frac(t['small_liquid']['value']):>8} {'-' if ma is None else f'{ma:.2f}':>7}  {note}")
     p = rep["pooled_fresh"]
-    lines += ["pooled over the fresh stress draws (Wilson 95 %):",
-              f"  false passivations / healthy flights   {_pct(p['false_passivations'])}",
-              f"  wrong lanes / OMF flights              {_pct(p['wrong_lane'])}",
-              f"  damaging OMFs caught                   {_pct(p['damaging'])}",
-              f"  saveable damaging OMFs caught          {_pct(p['saveable'])}",
-              f"  damaging by their OMF caught           {_pct(p['damaging_by_omf'])}"]
+    n_fresh = len(rep["fresh_stress_draws"])
+    lines.append("pooled over the fresh stress draws (Wilson 95 %):")
+    for key, text in (("false_passivations", "false passivations / healthy flights"),
+                      ("wrong_lane", "wrong lanes / OMF flights"),
+                      ("early_passivations", "early passivations / OMF flights"),
+                      ("damaging", "damaging OMFs caught"), ("saveable", "saveable damaging OMFs caught"),
+                      ("damaging_by_omf", "damaging by their OMF caught"),
+                      ("saveable_by_omf", "both (a monitor's to save) caught")):
+        over = p[key]["draws"]
+        where = "" if len(over) == n_fresh else f"   (over {', '.join(over) or 'none'}: the other rows lack it)"
+        lines.append(f"  {text:<38} {_pct(p[key])}{where}")
     t = rep["training_time_s"]["value"]
     lines.append(f"training time recorded in the card: {'-' if t is None else f'{t / 60:.1f} min'}")
-    lines.append("targets (over the judged suites):")
+    lines.append("targets:")
     for k, text in rep["targets"].items():
-        lines.append(f"  {_verdict(rep['overall'][k]):<8} {text}")
+        on = rep["judged_on"][k]
+        lines.append(f"  {_verdict(rep['overall'][k]):<8} {text}   [{', '.join(on) if on else 'judged nowhere'}]")
+    lines += textwrap.wrap("columns: " + LEGEND, 110, subsequent_indent="  ")
     return "\n".join(lines)
 
 
