@@ -805,8 +805,9 @@ def test_recorded_evaluations_are_of_the_suites_as_they_are():
     assert checked == 2 * 5 + 3 * 2 + 2 * 2 + 2 * 7 + 3 * 2 + 4 * 2 + 2 * 4 + 2 * 5 + 1 + 4 + 2 * 3 + 2 + 2 * 3 + 2 * 3
     # flown again with the healthy twins: stress_g's three rows in both cards, stress_f's and wide_d's
     # cnn_omf_six18k row, stress_e's and wide_d's cnn_omf_quad rows and wide_d's fusion row in that card;
-    # stress_h's three rows in both cards, flown with them; stress_f's fusion and cnn_omf_quad rows again
-    assert by_omf == 2 * 3 + 1 + 1 + 1 + 2 + 2 * 3 + 2
+    # stress_h's three rows in both cards, flown with them; stress_f's fusion and cnn_omf_quad rows again;
+    # stress_d's cnn_omf_quad and fusion rows in that card
+    assert by_omf == 2 * 3 + 1 + 1 + 1 + 2 + 2 * 3 + 2 + 2
 
 
 def test_valve_velocity_residual_is_zero_where_the_model_holds_and_marks_the_lane_it_does_not():

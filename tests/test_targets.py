@@ -85,7 +85,9 @@ def test_the_shipped_detectors_pooled_rates_are_the_docs():
     quad = T.targets_report(os.path.join(POLICIES, "cnn_omf_quad"))
     q = quad["pooled_fresh"]
     assert (q["false_passivations"]["k"], q["false_passivations"]["n"]) == (6, 7306)
-    assert (q["damaging_by_omf"]["k"], q["damaging_by_omf"]["n"]) == (1603, 1603)  # stress_d flew without twins
+    assert (q["damaging_by_omf"]["k"], q["damaging_by_omf"]["n"]) == (1841, 1842)  # one lost on stress_d
+    assert q["damaging_by_omf"]["draws"] == ["stress_d", "stress_e", "stress_f", "stress_g", "stress_h"]
+    assert q["saveable_by_omf"]["draws"] == ["stress_d", "stress_e", "stress_f", "stress_h"]  # stress_g's rows predate it
     assert [e["suite"] for e in quad["suites"] if e["fresh"]] == ["stress_d", "stress_e", "stress_f", "stress_g",
                                                                  "stress_h"]
     text = T.format_report(six)
