@@ -145,3 +145,12 @@ def test_bad_input_is_named(tmp_path, capsys):
     assert out.read_text() == "keep" and "--json" in capsys.readouterr().err
     assert evaluate_main(["targets", os.path.join(POLICIES, "cnn_omf_six18k"), "--json", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["pooled_fresh"]["false_passivations"]["k"] == 1
+
+
+def test_the_docs_summary_is_the_commands_output():
+    """docs/learned_monitors.md shows what `python -m evaluate targets policies/cnn_omf_six18k` prints."""
+    doc = open(os.path.join(os.path.dirname(__file__), "..", "docs", "learned_monitors.md")).read()
+    start = doc.index("cnn_omf_six18k: recorded rows in ")
+    block = doc[start:doc.index("```", start)].rstrip("\n").splitlines()
+    printed = T.format_report(T.targets_report(os.path.join(POLICIES, "cnn_omf_six18k"))).splitlines()
+    assert block[1:] == printed[1:]  # the first line names the records folder as seen from where it ran
