@@ -154,3 +154,16 @@ def test_the_docs_summary_is_the_commands_output():
     block = doc[start:doc.index("```", start)].rstrip("\n").splitlines()
     printed = T.format_report(T.targets_report(os.path.join(POLICIES, "cnn_omf_six18k"))).splitlines()
     assert block[1:] == printed[1:]  # the first line names the records folder as seen from where it ran
+
+
+def test_the_main_job_summary_covers_the_cards_that_name_their_fresh_draws(tmp_path):
+    names = ["cnn_omf", "cnn_omf_quad", "cnn_omf_six18k"]
+    text, lines = T.recorded_summary([os.path.join(POLICIES, n) for n in names])
+    assert [x.split(":")[0] for x in lines] == ["cnn_omf_quad", "cnn_omf_six18k"]  # cnn_omf names none
+    assert "6 of 8" in lines[1] and "false_passivations, every_damaging" in lines[1]
+    assert text.count("pooled over the fresh stress draws") == 2
+    root = _copy_cards(tmp_path)  # a card whose rows do not hold together is named, the others still reported
+    ev = json.loads((root / "cnn_omf_six18k" / "eval.json").read_text())
+    (root / "cnn_omf_six18k" / "eval.json").write_text(json.dumps({**ev, "fresh_stress_draws": ["stress_z"]}))
+    text, lines = T.recorded_summary([str(root / "cnn_omf_six18k"), str(root / "cnn_omf_quad")])
+    assert lines[0].startswith("cnn_omf_six18k: not judged:") and lines[1].startswith("cnn_omf_quad: 4 of 8")

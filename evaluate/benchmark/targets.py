@@ -341,6 +341,29 @@ def format_report(rep: dict) -> str:
     return "\n".join(lines)
 
 
+def recorded_summary(detectors) -> tuple[str, list[str]]:
+    """(text, one line each) of the targets reports of the ``detectors`` folders whose ``eval.json``
+    names its fresh stress draws; the others (no recorded held-out rows of that kind) are left out."""
+    texts, lines = [], []
+    for d in detectors:
+        try:
+            with open(os.path.join(d, "eval.json")) as fh:
+                if "fresh_stress_draws" not in json.load(fh):
+                    continue
+        except (OSError, ValueError):
+            continue
+        try:
+            rep = targets_report(d)
+        except ValueError as exc:  # a card whose records do not hold together: said, the rest still reported
+            lines.append(f"{os.path.basename(os.path.normpath(d))}: not judged: {exc}")
+            continue
+        met = sum(v is True for v in rep["overall"].values())
+        texts.append(format_report(rep))
+        lines.append(f"{rep['detector']}: {met} of {len(TARGETS)} learned-monitor targets met on its recorded "
+                     f"held-out rows (not met: {', '.join(k for k, v in rep['overall'].items() if v is False) or 'none'})")
+    return "\n\n".join(texts) + ("\n" if texts else ""), lines
+
+
 def main(detector: str, records_dir: str | None = None, json_path: str | None = None, force: bool = False) -> int:
     """The command: the report printed, and written to ``json_path`` (checked before anything is read)."""
     from ..outputs import atomic_write_json, check_output_path
