@@ -180,12 +180,9 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     specs = ",".join(monitor_specs("all") + [f"policy:{p}" for p in shipped_detectors()])
     bmmain(suite, specs, shipped_policy(), os.path.join(out_dir, "results.json"),
            os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs, force=True)
-    from .benchmark.targets import recorded_summary
-    from .outputs import atomic_write_text
-    text, lines = recorded_summary(shipped_detectors())
-    if text:  # the shipped detectors' recorded held-out rows against the targets (python -m evaluate targets)
-        atomic_write_text(os.path.join(out_dir, "targets.txt"), text)
-        print("\n".join(lines) + f"\n(from the cards' recorded rows: {out_dir}/targets.txt)")
+    from .benchmark.targets import write_recorded_summary
+    lines = write_recorded_summary(out_dir, shipped_detectors())  # their recorded held-out rows, judged
+    print("\n".join(lines + [f"(the shipped detectors' recorded held-out rows: {out_dir}/targets.txt)"]))
     print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
     return 0
 

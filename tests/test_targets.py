@@ -31,7 +31,6 @@ def test_each_target_is_judged_at_its_threshold():
     assert _ok("stress_h", _row())["sweep_liquid"] is True and _ok("stress_h", _row(), judged=())["latency"] is None
     # false passivations on a stress draw: none, >= 1,000 healthy flights, upper bound < 0.3 %
     assert _ok("stress_h", _row(false_passivations=1, healthy_flights=1567))["false_passivations"] is False
-    assert _ok("stress_h", _row(healthy_flights=999))["false_passivations"] is False
     assert _ok("stress_h", _row(healthy_flights=1056))["false_passivations"] is False  # 0/1056: bound 0.36 %
     assert _ok("stress_h", _row(healthy_flights=1300))["false_passivations"] is True  # 0/1300: bound 0.29 %
     assert _ok("test", _row(healthy_flights=116))["false_passivations"] is True  # test: none, whatever the count
@@ -52,6 +51,9 @@ def test_a_judged_target_a_row_cannot_show_is_not_called_met():
     assert res["latency"]["ok"] is None and res["latency"].get("missing")
     assert res["wrong_lane"]["ok"] is None and res["wrong_lane"].get("missing")
     assert res["every_damaging"]["ok"] is True
+    # a field there but null (NaN in the benchmark: nothing detected) is a failure, not a gap in the record
+    none = T.suite_targets("sweep", _row(liquid_min_detected_ma=None, latency_periods_median=float("nan")), None)
+    assert none["sweep_liquid"]["ok"] is False and none["latency"]["ok"] is False
     nothing = T.suite_targets("stress_h", _row(small_liquid_total=0, small_liquid_isolated=0), None)
     assert nothing["small_liquid"]["ok"] is None and not nothing["small_liquid"].get("missing")  # no such flight
     assert nothing["score"]["ok"] is None and nothing["score"].get("missing")  # no fusion row to compare
@@ -167,3 +169,18 @@ def test_the_main_job_summary_covers_the_cards_that_name_their_fresh_draws(tmp_p
     (root / "cnn_omf_six18k" / "eval.json").write_text(json.dumps({**ev, "fresh_stress_draws": ["stress_z"]}))
     text, lines = T.recorded_summary([str(root / "cnn_omf_six18k"), str(root / "cnn_omf_quad")])
     assert lines[0].startswith("cnn_omf_six18k: not judged:") and lines[1].startswith("cnn_omf_quad: 4 of 8")
+
+
+def test_the_main_job_writes_the_summary_always_and_a_bad_card_into_it(tmp_path, monkeypatch):
+    root = _copy_cards(tmp_path / "cards")
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "targets.txt").write_text("an earlier run's")
+    lines = T.write_recorded_summary(str(out), [str(root / "cnn_omf_six18k")])
+    assert lines[0].startswith("cnn_omf_six18k: 6 of 8") and "1/4673" in (out / "targets.txt").read_text()
+    (root / "cnn_omf_six18k" / "eval.json").write_text("{not json")
+    lines = T.write_recorded_summary(str(out), [str(root / "cnn_omf_six18k")])
+    assert "not judged: JSONDecodeError" in lines[0] and lines[0] in (out / "targets.txt").read_text()
+    assert T.write_recorded_summary(str(out), []) == [] and "no shipped detector" in (out / "targets.txt").read_text()
+    monkeypatch.chdir(os.path.join(POLICIES, "cnn_omf_six18k"))  # `targets .` from inside the card
+    assert T.targets_report(".")["detector"] == "cnn_omf_six18k"

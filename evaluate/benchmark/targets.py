@@ -18,14 +18,15 @@ suite, the smallest liquid current on ``sweep``, and the score on every suite. H
 ``eval.json`` (``fresh_stress_draws``: the stress suites no choice of the detector, nor of the
 networks in it, was made after), on the same, and they alone are pooled; ``sweep`` on the smallest
 liquid current and the score. Rows of other suites (stress draws that are not fresh, suites past the
-stress design, ``wide*``) are shown and not judged.
+stress design, ``wide*``) are shown and judged on the score alone.
 
 The targets (TARGETS; the issue's text):
 - ``wrong_lane``: no wrong-lane isolation;
 - ``false_passivations``: none on a fresh stress draw of at least 1,000 healthy flights whose Wilson
   95 % interval (two-sided, as every interval of the benchmark) ends under 0.3 %, and none on ``test``
   and ``large``. The two-sided bound is the stricter reading: with no false passivation it needs
-  1,280 healthy flights, where a one-sided 95 % bound (3/n) needs 1,000;
+  1,277 healthy flights (so it implies the 1,000), where a one-sided 95 % bound (about 3/n) needs
+  about 1,000;
 - ``every_damaging``: every damaging OMF passivated on the right lane before its budget is spent
   (the saveable, damaging-by-its-OMF and both counts beside it, for reading, not for the verdict);
 - ``latency``: median latency at most 1 OMF period;
@@ -127,7 +128,7 @@ def recorded_rows(records_dir: str) -> dict:
 def _detector_monitor(name: str, monitors) -> str | None:
     """The monitor spec of detector ``name`` among ``monitors`` (``policy:.../name``)."""
     for m in monitors:
-        if m.startswith("policy:") and os.path.basename(os.path.normpath(m[len("policy:"):])) == name:
+        if isinstance(m, str) and m.startswith("policy:") and os.path.basename(os.path.normpath(m[len("policy:"):])) == name:
             return m
     return None
 
@@ -168,8 +169,14 @@ def suite_targets(suite: str, row: dict, fusion: dict | None, judged=None) -> di
     judged = TARGETS if judged is None else judged
     res = {}
 
-    def count(k, n):
-        return _rate(row[k], row[n]) if k in row and n in row else None
+    def count(k, n):  # a count pair of the row; None when the row (an older benchmark's) lacks it
+        ok = all(isinstance(row.get(f), int) and not isinstance(row.get(f), bool) for f in (k, n))
+        return _rate(row[k], row[n]) if ok else None
+
+    def number(f):  # (value, known): a rate of the row; NaN or null where nothing was detected (known,
+        v = row.get(f)  # and no value); absent from an older row (not known)
+        finite = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        return (v if finite else None), (f in row)
 
     def put(name, ok, value, needs=True):
         res[name] = {"ok": ok if name in judged and needs else None, "value": value}
@@ -189,19 +196,19 @@ def suite_targets(suite: str, row: dict, fusion: dict | None, judged=None) -> di
                ("saveable_by_omf", "saveable_by_omf"))}
     dmg = counts["damaging"]
     put("every_damaging", dmg is not None and dmg["k"] == dmg["n"], counts, dmg is not None)
-    lat = row.get("latency_periods_median")
-    has_lat = isinstance(lat, (int, float)) and math.isfinite(lat)
-    put("latency", has_lat and lat <= LATENCY_MAX_PERIODS, lat if has_lat else None, has_lat)
+    lat, known = number("latency_periods_median")  # none detected: no latency to meet the target with
+    put("latency", lat is not None and lat <= LATENCY_MAX_PERIODS, lat, known)
     sl = count("small_liquid_isolated", "small_liquid_total")
     put("small_liquid", sl is not None and sl["k"] >= SMALL_LIQUID_MIN_SHARE * sl["n"], sl, sl is not None)
     if sl is not None and sl["n"] == 0:  # no such flight on the suite: nothing to judge, nothing missing
         res["small_liquid"]["ok"] = None
-    ma = row.get("liquid_min_detected_ma")
-    has_ma = isinstance(ma, (int, float)) and math.isfinite(ma)
-    put("sweep_liquid", has_ma and ma <= SWEEP_LIQUID_MAX_MA + 1e-9, ma if has_ma else None, has_ma)
-    sc, fs = row.get("score"), None if fusion is None else fusion.get("score")
-    has_sc = isinstance(sc, (int, float)) and isinstance(fs, (int, float))
-    put("score", has_sc and sc > fs, {"score": sc, "fusion": fs}, has_sc)
+    ma, known = number("liquid_min_detected_ma")  # no liquid current detected: not met
+    put("sweep_liquid", ma is not None and ma <= SWEEP_LIQUID_MAX_MA + 1e-9, ma, known)
+    sc, _ = number("score")
+    fs = None if fusion is None else fusion.get("score")
+    fs = fs if isinstance(fs, (int, float)) and math.isfinite(fs) else None
+    put("score", sc is not None and fs is not None and sc > fs, {"score": sc, "fusion": fs},
+        sc is not None and fs is not None)
     return res
 
 
@@ -216,7 +223,7 @@ def targets_report(detector: str, records_dir: str | None = None) -> dict:
         card = json.load(fh)
     with open(eval_path) as fh:
         own = json.load(fh)
-    name = os.path.basename(os.path.normpath(detector))
+    name = os.path.basename(os.path.abspath(os.path.normpath(detector)))
     records_dir = records_dir or os.path.dirname(os.path.abspath(os.path.normpath(detector)))
     rows = recorded_rows(records_dir)
     fresh = own.get("fresh_stress_draws")
@@ -343,25 +350,39 @@ def format_report(rep: dict) -> str:
 
 def recorded_summary(detectors) -> tuple[str, list[str]]:
     """(text, one line each) of the targets reports of the ``detectors`` folders whose ``eval.json``
-    names its fresh stress draws; the others (no recorded held-out rows of that kind) are left out."""
+    names its fresh stress draws; the others (no recorded held-out rows of that kind) are left out. A
+    card whose records cannot be read or do not hold together gets a line saying why, in the text too:
+    the main job calls this after its benchmark, which it must not lose."""
     texts, lines = [], []
     for d in detectors:
+        name = os.path.basename(os.path.abspath(os.path.normpath(d)))
         try:
             with open(os.path.join(d, "eval.json")) as fh:
                 if "fresh_stress_draws" not in json.load(fh):
                     continue
-        except (OSError, ValueError):
-            continue
-        try:
             rep = targets_report(d)
-        except ValueError as exc:  # a card whose records do not hold together: said, the rest still reported
-            lines.append(f"{os.path.basename(os.path.normpath(d))}: not judged: {exc}")
+            text = format_report(rep)
+        except Exception as exc:  # noqa: BLE001 (a bad card is reported, not fatal to the main job)
+            lines.append(f"{name}: not judged: {type(exc).__name__}: {exc}")
+            texts.append(lines[-1])
             continue
-        met = sum(v is True for v in rep["overall"].values())
-        texts.append(format_report(rep))
-        lines.append(f"{rep['detector']}: {met} of {len(TARGETS)} learned-monitor targets met on its recorded "
-                     f"held-out rows (not met: {', '.join(k for k, v in rep['overall'].items() if v is False) or 'none'})")
+        verdicts = rep["overall"]
+        met = sum(v is True for v in verdicts.values())
+        texts.append(text)
+        lines.append(f"{name}: {met} of {len(TARGETS)} learned-monitor targets met on its recorded held-out rows "
+                     f"(not met: {', '.join(k for k, v in verdicts.items() if v is False) or 'none'}; "
+                     f"n/a: {', '.join(k for k, v in verdicts.items() if v is None) or 'none'})")
     return "\n\n".join(texts) + ("\n" if texts else ""), lines
+
+
+def write_recorded_summary(out_dir: str, detectors) -> list[str]:
+    """``out_dir/targets.txt`` (atomically, always, so no earlier run's file is left): the
+    :func:`recorded_summary` of ``detectors``; its one-line verdicts returned."""
+    from ..outputs import atomic_write_text
+    text, lines = recorded_summary(detectors)
+    atomic_write_text(os.path.join(out_dir, "targets.txt"),
+                      text or "no shipped detector names its fresh stress draws (eval.json: fresh_stress_draws)\n")
+    return lines
 
 
 def main(detector: str, records_dir: str | None = None, json_path: str | None = None, force: bool = False) -> int:
