@@ -177,11 +177,12 @@ def report(out_dir: str = "report", jobs=None, suite: str = "dev") -> int:
     os.makedirs(out_dir, exist_ok=True)
     # the report folder is regenerated as a whole: its files are overwritten (force)
     vmain(os.path.join(out_dir, "validation.json"), os.path.join(out_dir, "figures", "validation"), jobs, True)
-    specs = ",".join(monitor_specs("all") + [f"policy:{p}" for p in shipped_detectors()])
+    detectors = shipped_detectors()
+    specs = ",".join(monitor_specs("all") + [f"policy:{p}" for p in detectors])
     bmmain(suite, specs, shipped_policy(), os.path.join(out_dir, "results.json"),
            os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "figures", "benchmark"), jobs, force=True)
     from .benchmark.targets import write_recorded_summary
-    lines = write_recorded_summary(out_dir, shipped_detectors())  # their recorded held-out rows, judged
+    lines = write_recorded_summary(out_dir, detectors)  # their recorded held-out rows, judged
     print("\n".join(lines + [f"(the shipped detectors' recorded held-out rows: {out_dir}/targets.txt)"]))
     print(f"report written to {out_dir}/ in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -68,11 +68,15 @@ SMALL_LIQUID_MIN_SHARE = 0.9
 SWEEP_LIQUID_MAX_MA = 0.3
 TRAINING_MAX_S = 3600.0
 ZERO_FP_SUITES = ("test", "large")
-COUNT_FIELDS = ("n_flights", "damaging_detected", "damaging_total", "saveable_damaging_detected",
-                "saveable_damaging_total", "omf_detected", "omf_total", "false_passivations", "healthy_flights",
-                "early_passivations", "wrong_lane", "small_liquid_isolated", "small_liquid_total",
-                "damaging_by_omf_detected", "damaging_by_omf_total", "saveable_by_omf_detected",
-                "saveable_by_omf_total")
+RATES = {  # each pooled rate of the report: (count, out of), fields of a leaderboard row
+    "false_passivations": ("false_passivations", "healthy_flights"),
+    "wrong_lane": ("wrong_lane", "omf_total"),
+    "early_passivations": ("early_passivations", "omf_total"),
+    "damaging": ("damaging_detected", "damaging_total"),
+    "saveable": ("saveable_damaging_detected", "saveable_damaging_total"),
+    "damaging_by_omf": ("damaging_by_omf_detected", "damaging_by_omf_total"),
+    "saveable_by_omf": ("saveable_by_omf_detected", "saveable_by_omf_total"),
+}
 
 
 def _suite_entries(doc):
@@ -141,6 +145,17 @@ def _rate(k: int, n: int) -> dict:
     return {"k": int(k), "n": int(n), "ci95": wilson_interval(int(k), int(n))}
 
 
+def _counts_rate(row: dict, k: str, n: str) -> dict | None:
+    """The rate ``row[k]`` of ``row[n]``, None when the row (an older benchmark's) lacks either count."""
+    ok = all(isinstance(row.get(f), int) and not isinstance(row.get(f), bool) for f in (k, n))
+    return _rate(row[k], row[n]) if ok else None
+
+
+def _row_rate(row: dict, part: str) -> dict | None:
+    """The rate RATES[part] of one row, None when the row lacks it."""
+    return _counts_rate(row, *RATES[part])
+
+
 REQUIRED_SUITES = ("test", "large", "sweep")
 
 
@@ -169,10 +184,6 @@ def suite_targets(suite: str, row: dict, fusion: dict | None, judged=None) -> di
     judged = TARGETS if judged is None else judged
     res = {}
 
-    def count(k, n):  # a count pair of the row; None when the row (an older benchmark's) lacks it
-        ok = all(isinstance(row.get(f), int) and not isinstance(row.get(f), bool) for f in (k, n))
-        return _rate(row[k], row[n]) if ok else None
-
     def number(f):  # (value, known): a rate of the row; NaN or null where nothing was detected (known,
         v = row.get(f)  # and no value); absent from an older row (not known)
         finite = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -183,22 +194,20 @@ def suite_targets(suite: str, row: dict, fusion: dict | None, judged=None) -> di
         if name in judged and not needs:
             res[name]["missing"] = True
 
-    wl = count("wrong_lane", "omf_total")
+    wl = _row_rate(row, "wrong_lane")
     put("wrong_lane", wl is not None and wl["k"] == 0, wl, wl is not None)
-    fp = count("false_passivations", "healthy_flights")
+    fp = _row_rate(row, "false_passivations")
     fp_ok = None
     if fp is not None:
         fp_ok = fp["k"] == 0 and (not is_stress(suite) or (fp["n"] >= STRESS_MIN_HEALTHY
                                                             and fp["ci95"][1] < STRESS_FP_UPPER_BOUND))
     put("false_passivations", fp_ok, fp, fp is not None)
-    counts = {part: count(f"{f}_detected", f"{f}_total") for part, f in
-              (("damaging", "damaging"), ("saveable", "saveable_damaging"), ("damaging_by_omf", "damaging_by_omf"),
-               ("saveable_by_omf", "saveable_by_omf"))}
+    counts = {part: _row_rate(row, part) for part in ("damaging", "saveable", "damaging_by_omf", "saveable_by_omf")}
     dmg = counts["damaging"]
     put("every_damaging", dmg is not None and dmg["k"] == dmg["n"], counts, dmg is not None)
     lat, known = number("latency_periods_median")  # none detected: no latency to meet the target with
     put("latency", lat is not None and lat <= LATENCY_MAX_PERIODS, lat, known)
-    sl = count("small_liquid_isolated", "small_liquid_total")
+    sl = _counts_rate(row, "small_liquid_isolated", "small_liquid_total")
     put("small_liquid", sl is not None and sl["k"] >= SMALL_LIQUID_MIN_SHARE * sl["n"], sl, sl is not None)
     if sl is not None and sl["n"] == 0:  # no such flight on the suite: nothing to judge, nothing missing
         res["small_liquid"]["ok"] = None
@@ -254,14 +263,9 @@ def targets_report(detector: str, records_dir: str | None = None) -> dict:
         raise ValueError(f"{records_dir}: no row of {name} on {missing}: the targets are measured on "
                          f"{list(REQUIRED_SUITES)} and its fresh stress draws")
     pooled = {}
-    for part, (k, n) in (("false_passivations", ("false_passivations", "healthy_flights")),
-                         ("wrong_lane", ("wrong_lane", "omf_total")),
-                         ("early_passivations", ("early_passivations", "omf_total")),
-                         ("damaging", ("damaging_detected", "damaging_total")),
-                         ("saveable", ("saveable_damaging_detected", "saveable_damaging_total")),
-                         ("damaging_by_omf", ("damaging_by_omf_detected", "damaging_by_omf_total")),
-                         ("saveable_by_omf", ("saveable_by_omf_detected", "saveable_by_omf_total"))):
-        over = [e for e in suites if e["fresh"] and k in e["row"] and n in e["row"]]
+    for part in RATES:
+        over = [e for e in suites if e["fresh"] and _row_rate(e["row"], part) is not None]
+        k, n = RATES[part]
         pooled[part] = {**_rate(sum(e["row"][k] for e in over), sum(e["row"][n] for e in over)),
                         "draws": sorted(e["suite"] for e in over)}
     for e in suites:
